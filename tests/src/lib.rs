@@ -1,0 +1,1 @@
+//! Host-simulated controller tests live in `tests/`.

@@ -11,8 +11,12 @@ use pgmorl_format::synthetic::Synthetic;
 use pgmorl_format::{AlignedBytes, Architecture, FamilyFile};
 use pgmorl_runtime::{Runtime, activation};
 
-const SIZES: [(&str, u16, u16); 4] =
-    [("hopper_11-64-64-3", 11, 3), ("walker_17-64-64-6", 17, 6), ("ant_27-64-64-8", 27, 8), ("humanoid_376-64-64-17", 376, 17)];
+const SIZES: [(&str, u16, u16); 4] = [
+    ("hopper_11-64-64-3", 11, 3),
+    ("walker_17-64-64-6", 17, 6),
+    ("ant_27-64-64-8", 27, 8),
+    ("humanoid_376-64-64-17", 376, 17),
+];
 
 /// The textbook loop: row-major weights, one output at a time, same tanh and normalisation.
 struct Naive {

@@ -1,7 +1,7 @@
 //! The MLP evaluator over the parameter layout of FORMAT.md §7, and the whole observation → action
 //! map of a policy (normalise, MLP, scale). The trainer's rollouts call exactly these functions.
 
-use nalgebra::{Const, DVectorView, Dyn, MatrixView, SVector};
+use nalgebra::{SVector, SVectorView};
 use pgmorl_format::layout::BLOCK;
 use pgmorl_format::{Architecture, PolicyShape};
 
@@ -38,30 +38,49 @@ impl<const W: usize> Default for Scratch<W> {
 }
 
 /// Pre-activation of one layer, `y = W·x + b`, for `params` = that layer's `n·k + k` values.
-/// Each block of [`BLOCK`] output rows is an 8 × n column-major matrix (FORMAT.md §7), so nalgebra's
-/// gemv runs over it in place: eight accumulators share each input load.
+///
+/// Each block of [`BLOCK`] output rows is stored input-major (FORMAT.md §7), so the kernel keeps the
+/// block's eight sums in registers and loads each input once per block. Sums run over the inputs in
+/// order, bias last, identically on every target.
 fn dense(params: &[f32], n: usize, k: usize, x: &[f32], y: &mut [f32]) {
-    let x = DVectorView::from_slice(&x[..n], n);
+    let x = &x[..n];
     let (weights, bias) = params.split_at(n * k);
     let full = k / BLOCK;
-    for (b, (block, out)) in weights.chunks_exact(BLOCK * n).zip(y.chunks_exact_mut(BLOCK)).enumerate() {
-        let w = MatrixView::<f32, Const<BLOCK>, Dyn>::from_slice_generic(block, Const::<BLOCK>, Dyn(n));
-        let mut acc = SVector::<f32, BLOCK>::zeros();
-        acc.gemv(1.0, &w, &x, 0.0);
-        for (j, o) in out.iter_mut().enumerate() {
-            *o = acc[j] + bias[b * BLOCK + j];
-        }
+    for ((w, b), out) in weights.chunks_exact(BLOCK * n).zip(bias.chunks_exact(BLOCK)).zip(y.chunks_exact_mut(BLOCK)) {
+        block::<BLOCK>(w, x, b, out);
     }
-    let r = k - full * BLOCK;
-    if r > 0 {
-        let start = full * BLOCK;
-        let w = MatrixView::<f32, Dyn, Dyn>::from_slice_generic(&weights[start * n..], Dyn(r), Dyn(n));
-        let out = &mut y[start..k];
-        let mut acc = nalgebra::DVectorViewMut::from_slice(out, r);
-        acc.gemv(1.0, &w, &x, 0.0);
-        for (j, o) in out.iter_mut().enumerate() {
-            *o += bias[start + j];
-        }
+    let start = full * BLOCK;
+    let (w, b, out) = (&weights[start * n..], &bias[start..k], &mut y[start..k]);
+    // The partial last block gets its own width as a constant, so it is as tight as the full ones.
+    match k - start {
+        0 => {}
+        1 => block::<1>(w, x, b, out),
+        2 => block::<2>(w, x, b, out),
+        3 => block::<3>(w, x, b, out),
+        4 => block::<4>(w, x, b, out),
+        5 => block::<5>(w, x, b, out),
+        6 => block::<6>(w, x, b, out),
+        _ => block::<7>(w, x, b, out),
+    }
+}
+
+/// `out = W·x + b` for one block of `R` rows: `w` is `n` columns of `R` weights, one per input
+/// (an R × n column-major matrix), accumulated column by column with nalgebra's `axpy` into `R`
+/// sums that stay in registers.
+#[inline(always)]
+fn block<const R: usize>(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
+    let mut acc = SVector::<f32, R>::zeros();
+    // Two inputs per iteration halves the loop overhead; the sum order is unchanged.
+    let mut pairs = w.chunks_exact(2 * R);
+    for (w2, x2) in (&mut pairs).zip(x.chunks_exact(2)) {
+        acc.axpy(x2[0], &SVectorView::<f32, R>::from_slice(&w2[..R]), 1.0);
+        acc.axpy(x2[1], &SVectorView::<f32, R>::from_slice(&w2[R..]), 1.0);
+    }
+    if let ([.., last], true) = (x, x.len() % 2 == 1) {
+        acc.axpy(*last, &SVectorView::<f32, R>::from_slice(pairs.remainder()), 1.0);
+    }
+    for ((o, a), b) in out.iter_mut().zip(acc.iter()).zip(bias) {
+        *o = a + b;
     }
 }
 
@@ -173,8 +192,15 @@ pub(crate) fn blend_into(records: &[&[f32]], coords: &[f32], out: &mut [f32]) {
         out.copy_from_slice(record);
         return;
     }
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = blend_value(records, coords, i);
+    // Record by record, so each pass is a tight loop; per element the sum is formed in the same
+    // order as `blend_value`, so both modes see identical values.
+    for (o, &r) in out.iter_mut().zip(records[0]) {
+        *o = coords[0] * r;
+    }
+    for (record, &c) in records.iter().zip(coords).skip(1) {
+        for (o, &r) in out.iter_mut().zip(*record) {
+            *o += c * r;
+        }
     }
 }
 

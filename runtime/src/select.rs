@@ -163,9 +163,12 @@ fn search(file: &FamilyFile<'_>, query: Query) -> Selection {
 }
 
 /// Closest point of one candidate to the query: `(λ, distance, position along the ray)`.
+#[inline(never)] // keeps the f64 (soft-float on Cortex-M4F) code from being duplicated into callers
 fn evaluate(file: &FamilyFile<'_>, m: usize, vertices: &[u16], query: Query) -> Option<([f64; M], f64, f64)> {
     let s = vertices.len();
+    // Scaled vertices; for a ray, their components orthogonal to it (t: their positions along it).
     let mut z = [[0.0f64; M]; M];
+    let mut t = [0.0f64; M];
     for (k, &a) in vertices.iter().enumerate() {
         let anchor = file.anchor(a as usize)?;
         for j in 0..m {
@@ -173,59 +176,47 @@ fn evaluate(file: &FamilyFile<'_>, m: usize, vertices: &[u16], query: Query) -> 
         }
     }
     let dot = |a: &[f64; M], b: &[f64; M]| (0..m).map(|j| a[j] * b[j]).sum::<f64>();
-    // Quadratic programme min λᵀHλ − 2cᵀλ + r over the simplex; r makes the value a squared distance.
-    let (mut h, mut c, r) = (
-        [[0.0f64; M]; M],
-        [0.0f64; M],
-        match query {
-            Query::Ray(_) => 0.0,
-            Query::Point(t) => dot(&t, &t),
-        },
-    );
+    // Quadratic programme min λᵀHλ − 2cᵀλ over the simplex: the squared distance up to a constant.
+    let mut c = [0.0f64; M];
     match query {
         Query::Ray(u) => {
-            // Component of each vertex orthogonal to the ray: distance to the ray's line.
-            let mut q = [[0.0f64; M]; M];
             for k in 0..s {
-                let t = dot(&z[k], &u);
+                t[k] = dot(&z[k], &u);
                 for j in 0..m {
-                    q[k][j] = z[k][j] - t * u[j];
-                }
-            }
-            for k in 0..s {
-                for l in 0..s {
-                    h[k][l] = dot(&q[k], &q[l]);
+                    z[k][j] -= t[k] * u[j];
                 }
             }
         }
-        Query::Point(t) => {
+        Query::Point(p) => {
             for k in 0..s {
-                for l in 0..s {
-                    h[k][l] = dot(&z[k], &z[l]);
-                }
-                c[k] = dot(&z[k], &t);
+                c[k] = dot(&z[k], &p);
             }
         }
     }
-    let (lambda, value) = solve_on_simplex(&h, &c, s);
-    let dist = libm::sqrt((value + r).max(0.0));
-    let along = match query {
-        Query::Ray(u) => {
-            let mut p = [0.0f64; M];
-            for k in 0..s {
-                for j in 0..m {
-                    p[j] += lambda[k] * z[k][j];
-                }
-            }
-            dot(&p, &u)
+    let mut h = [[0.0f64; M]; M];
+    for k in 0..s {
+        for l in 0..s {
+            h[k][l] = dot(&z[k], &z[l]);
         }
-        Query::Point(_) => 0.0,
-    };
-    Some((lambda, dist, along))
+    }
+    let (lambda, _) = solve_on_simplex(&h, &c, s);
+    // The distance is measured from the point itself, not from the quadratic's value, which would
+    // lose digits to cancellation where the front crosses the ray.
+    let mut d2 = 0.0;
+    for j in 0..m {
+        let mut v: f64 = (0..s).map(|k| lambda[k] * z[k][j]).sum();
+        if let Query::Point(p) = query {
+            v -= p[j];
+        }
+        d2 += v * v;
+    }
+    let along = (0..s).map(|k| lambda[k] * t[k]).sum();
+    Some((lambda, libm::sqrt(d2), along))
 }
 
 /// Minimises `λᵀHλ − 2cᵀλ` over the standard simplex of dimension `s − 1` by visiting every face
 /// (vertices first) and solving its equality-constrained problem; returns `(λ, value)`.
+#[inline(never)]
 fn solve_on_simplex(h: &[[f64; M]; M], c: &[f64; M], s: usize) -> ([f64; M], f64) {
     let value = |l: &[f64; M]| {
         let mut v = 0.0;
@@ -259,6 +250,7 @@ fn solve_on_simplex(h: &[[f64; M]; M], c: &[f64; M], s: usize) -> ([f64; M], f64
 }
 
 /// Stationary point of the problem restricted to the face `mask`, if it is unique and inside the face.
+#[inline(never)]
 fn solve_face(h: &[[f64; M]; M], c: &[f64; M], s: usize, mask: u32) -> Option<[f64; M]> {
     let mut idx = [0usize; M];
     let mut q = 0;

@@ -19,8 +19,17 @@ const SIZES: [(&str, u16, u16); 4] = [
 ];
 
 /// The textbook loop: row-major weights, one output at a time, same tanh and normalisation.
+/// One layer as the textbook stores it: `k × n` row-major weights.
+struct NaiveLayer {
+    n: usize,
+    k: usize,
+    w: Vec<f32>,
+    b: Vec<f32>,
+    tanh: bool,
+}
+
 struct Naive {
-    layers: Vec<(usize, usize, Vec<f32>, Vec<f32>, bool)>,
+    layers: Vec<NaiveLayer>,
     mean: Vec<f32>,
     inv_std: Vec<f32>,
 }
@@ -39,7 +48,7 @@ impl Naive {
                 }
             }
             let b = (0..k).map(|r| p[bias_index(n, k, r)]).collect();
-            layers.push((n, k, w, b, l.activation == pgmorl_format::Activation::Tanh));
+            layers.push(NaiveLayer { n, k, w, b, tanh: l.activation == pgmorl_format::Activation::Tanh });
             offset += n * k + k;
         }
         Self { layers, mean: record[..d].to_vec(), inv_std: record[d..2 * d].to_vec() }
@@ -48,7 +57,7 @@ impl Naive {
     fn act(&self, obs: &[f32], x: &mut Vec<f32>, y: &mut Vec<f32>, out: &mut [f32]) {
         x.clear();
         x.extend(obs.iter().zip(&self.mean).zip(&self.inv_std).map(|((o, m), s)| ((o - m) * s).clamp(-10.0, 10.0)));
-        for (n, k, w, b, tanh) in &self.layers {
+        for NaiveLayer { n, k, w, b, tanh } in &self.layers {
             y.clear();
             for r in 0..*k {
                 let mut s = b[r];

@@ -2,8 +2,10 @@
 //!
 //! Objective space is scaled: `z = (F − reference) / scale`. A *candidate* is a simplex of a family, or
 //! a lone anchor of a family without simplices. For each candidate the point `p = Σ λ_k z_k`
-//! (barycentric `λ ≥ 0`, `Σ λ = 1`) closest to the query is found exactly, by solving the quadratic
-//! programme on every face of the simplex (at most 2^m − 1 small linear systems).
+//! (barycentric `λ ≥ 0`, `Σ λ = 1`) closest to the query is found by solving the least-squares problem
+//! of every face of the simplex (at most 2^m − 1 small linear systems, relative to the face's first
+//! vertex so they stay well conditioned in f32) and measuring each candidate point's distance directly.
+//! Everything is f32: the Cortex-M4F's FPU does it in hardware.
 //!
 //! * Preference ω: the query is the ray `t·ω/|ω|, t ≥ 0`. Candidates within [`MEET_TOLERANCE`] of the
 //!   ray *meet* it; among those the one farthest along the ray wins, otherwise the nearest one.
@@ -21,7 +23,10 @@ use pgmorl_format::{FamilyFile, MAX_OBJECTIVES};
 use crate::Error;
 
 /// Distance (scaled objective units) within which a candidate counts as meeting the preference ray.
-pub const MEET_TOLERANCE: f64 = 1e-5;
+pub const MEET_TOLERANCE: f32 = 1e-5;
+
+/// A larger face replaces the best point so far only if it is nearer by more than this (scaled units).
+pub const FACE_IMPROVEMENT: f32 = 1e-6;
 
 const M: usize = MAX_OBJECTIVES;
 
@@ -44,8 +49,8 @@ pub struct Selection {
 
 #[derive(Clone, Copy)]
 enum Query {
-    Ray([f64; M]),
-    Point([f64; M]),
+    Ray([f32; M]),
+    Point([f32; M]),
 }
 
 /// The point of the front that preference `weight` selects (FORMAT.md §9.2).
@@ -57,13 +62,15 @@ pub fn preference_point(file: &FamilyFile<'_>, weight: &[f32]) -> Result<Selecti
     if let Some(index) = weight.iter().position(|w| !w.is_finite() || *w < 0.0) {
         return Err(Error::BadPreference { index });
     }
-    let norm = libm::sqrt(weight.iter().map(|&w| w as f64 * w as f64).sum::<f64>());
-    if norm == 0.0 {
+    // Scale by the largest component first, so the norm neither overflows nor underflows.
+    let max = weight.iter().fold(0.0f32, |a, &w| a.max(w));
+    if max == 0.0 {
         return Err(Error::ZeroPreference);
     }
+    let norm = libm::sqrtf(weight.iter().map(|&w| (w / max) * (w / max)).sum::<f32>());
     let mut u = [0.0; M];
     for (u, &w) in u.iter_mut().zip(weight) {
-        *u = w as f64 / norm;
+        *u = (w / max) / norm;
     }
     Ok(search(file, Query::Ray(u)))
 }
@@ -84,14 +91,14 @@ pub fn target_point(file: &FamilyFile<'_>, target: &[f32]) -> Result<Selection, 
     Ok(search(file, Query::Point(z)))
 }
 
-fn scaled(file: &FamilyFile<'_>, j: usize, f: f32) -> f64 {
-    (f as f64 - file.reference_point()[j] as f64) / file.objective_scale()[j] as f64
+fn scaled(file: &FamilyFile<'_>, j: usize, f: f32) -> f32 {
+    (f - file.reference_point()[j]) / file.objective_scale()[j]
 }
 
 struct Best {
     sel: Selection,
-    dist: f64,
-    along: f64,
+    dist: f32,
+    along: f32,
     meets: bool,
 }
 
@@ -125,16 +132,16 @@ fn search(file: &FamilyFile<'_>, query: Query) -> Selection {
                 let mut coords: Vec<f32, M> = Vec::new();
                 let mut objectives: Vec<f32, M> = Vec::new();
                 for &l in &lambda[..vertices.len()] {
-                    let _ = coords.push(l as f32);
+                    let _ = coords.push(l);
                 }
                 for j in 0..m {
-                    let mut f = 0.0f64;
+                    let mut f = 0.0f32;
                     for (k, &a) in vertices.iter().enumerate() {
                         if let Some(anchor) = file.anchor(a as usize) {
-                            f += lambda[k] * anchor.objectives[j] as f64;
+                            f += lambda[k] * anchor.objectives[j];
                         }
                     }
-                    let _ = objectives.push(f as f32);
+                    let _ = objectives.push(f);
                 }
                 let sel = Selection {
                     family: family.index(),
@@ -142,7 +149,7 @@ fn search(file: &FamilyFile<'_>, query: Query) -> Selection {
                     anchors: vertices,
                     coords,
                     objectives,
-                    distance: dist as f32,
+                    distance: dist,
                 };
                 best = Some(Best { sel, dist, along, meets });
             }
@@ -163,144 +170,138 @@ fn search(file: &FamilyFile<'_>, query: Query) -> Selection {
 }
 
 /// Closest point of one candidate to the query: `(λ, distance, position along the ray)`.
-#[inline(never)] // keeps the f64 (soft-float on Cortex-M4F) code from being duplicated into callers
-fn evaluate(file: &FamilyFile<'_>, m: usize, vertices: &[u16], query: Query) -> Option<([f64; M], f64, f64)> {
+fn evaluate(file: &FamilyFile<'_>, m: usize, vertices: &[u16], query: Query) -> Option<([f32; M], f32, f32)> {
     let s = vertices.len();
-    // Scaled vertices; for a ray, their components orthogonal to it (t: their positions along it).
-    let mut z = [[0.0f64; M]; M];
-    let mut t = [0.0f64; M];
+    // Scaled vertices; for a ray, their components orthogonal to it (t: their positions along it), so
+    // the ray becomes the origin and every query is "nearest point to `target`".
+    let mut z = [[0.0f32; M]; M];
+    let mut t = [0.0f32; M];
     for (k, &a) in vertices.iter().enumerate() {
         let anchor = file.anchor(a as usize)?;
         for j in 0..m {
             z[k][j] = scaled(file, j, anchor.objectives[j]);
         }
     }
-    let dot = |a: &[f64; M], b: &[f64; M]| (0..m).map(|j| a[j] * b[j]).sum::<f64>();
-    // Quadratic programme min λᵀHλ − 2cᵀλ over the simplex: the squared distance up to a constant.
-    let mut c = [0.0f64; M];
-    match query {
+    let target = match query {
         Query::Ray(u) => {
             for k in 0..s {
-                t[k] = dot(&z[k], &u);
+                t[k] = dot(m, &z[k], &u);
                 for j in 0..m {
                     z[k][j] -= t[k] * u[j];
                 }
             }
+            [0.0; M]
         }
-        Query::Point(p) => {
-            for k in 0..s {
-                c[k] = dot(&z[k], &p);
-            }
-        }
-    }
-    let mut h = [[0.0f64; M]; M];
-    for k in 0..s {
-        for l in 0..s {
-            h[k][l] = dot(&z[k], &z[l]);
-        }
-    }
-    let (lambda, _) = solve_on_simplex(&h, &c, s);
-    // The distance is measured from the point itself, not from the quadratic's value, which would
-    // lose digits to cancellation where the front crosses the ray.
-    let mut d2 = 0.0;
-    for j in 0..m {
-        let mut v: f64 = (0..s).map(|k| lambda[k] * z[k][j]).sum();
-        if let Query::Point(p) = query {
-            v -= p[j];
-        }
-        d2 += v * v;
-    }
-    let along = (0..s).map(|k| lambda[k] * t[k]).sum();
-    Some((lambda, libm::sqrt(d2), along))
-}
-
-/// Minimises `λᵀHλ − 2cᵀλ` over the standard simplex of dimension `s − 1` by visiting every face
-/// (vertices first) and solving its equality-constrained problem; returns `(λ, value)`.
-#[inline(never)]
-fn solve_on_simplex(h: &[[f64; M]; M], c: &[f64; M], s: usize) -> ([f64; M], f64) {
-    let value = |l: &[f64; M]| {
-        let mut v = 0.0;
-        for k in 0..s {
-            v -= 2.0 * c[k] * l[k];
-            for j in 0..s {
-                v += l[k] * h[k][j] * l[j];
-            }
-        }
-        v
+        Query::Point(p) => p,
     };
-    let mut best = [0.0; M];
+    // Faces by increasing size, vertices first; a face must be nearer by more than FACE_IMPROVEMENT
+    // to replace the best so far, so ties go to fewer vertices (an exact anchor stays exact).
+    let mut best = [0.0f32; M];
     best[0] = 1.0;
-    let mut best_value = value(&best);
+    let mut best_dist = distance(m, s, &z, &best, &target);
     for size in 1..=s {
         for mask in 1u32..(1 << s) {
             if mask.count_ones() as usize != size {
                 continue;
             }
-            let Some(l) = solve_face(h, c, s, mask) else { continue };
-            let v = value(&l);
-            // A higher-dimensional face must be clearly better, so rounding noise never turns an
-            // exact anchor hit into a two-anchor blend.
-            if v < best_value - 1e-12 * (1.0 + best_value.abs()) {
+            let l = if size == 1 {
+                let mut l = [0.0f32; M];
+                l[mask.trailing_zeros() as usize] = 1.0;
+                l
+            } else {
+                let Some(l) = solve_face(m, s, &z, &target, mask) else { continue };
+                l
+            };
+            let d = distance(m, s, &z, &l, &target);
+            if d < best_dist - FACE_IMPROVEMENT {
                 best = l;
-                best_value = v;
+                best_dist = d;
             }
         }
     }
-    (best, best_value)
+    let along = (0..s).map(|k| best[k] * t[k]).sum();
+    Some((best, best_dist, along))
 }
 
-/// Stationary point of the problem restricted to the face `mask`, if it is unique and inside the face.
-#[inline(never)]
-fn solve_face(h: &[[f64; M]; M], c: &[f64; M], s: usize, mask: u32) -> Option<[f64; M]> {
+fn dot(m: usize, a: &[f32; M], b: &[f32; M]) -> f32 {
+    (0..m).map(|j| a[j] * b[j]).sum()
+}
+
+/// Distance from `target` to the point `Σ λ_k z_k`, measured directly (no cancellation).
+fn distance(m: usize, s: usize, z: &[[f32; M]; M], lambda: &[f32; M], target: &[f32; M]) -> f32 {
+    let mut d2 = 0.0;
+    for j in 0..m {
+        let v = (0..s).map(|k| lambda[k] * z[k][j]).sum::<f32>() - target[j];
+        d2 += v * v;
+    }
+    libm::sqrtf(d2)
+}
+
+/// Nearest point to `target` on the affine hull of the face `mask` (at least two vertices), if it is
+/// unique and inside the face: with the face's first vertex `a` and edges `d_i = z_i − a`, solve the
+/// normal equations `(DᵀD) μ = Dᵀ(target − a)` by Gaussian elimination with partial pivoting;
+/// `λ_a = 1 − Σ μ`, `λ_i = μ_i`.
+fn solve_face(m: usize, s: usize, z: &[[f32; M]; M], target: &[f32; M], mask: u32) -> Option<[f32; M]> {
     let mut idx = [0usize; M];
     let mut q = 0;
-    for (k, slot) in (0..s).filter(|k| mask & (1 << k) != 0).zip(0..) {
-        idx[slot] = k;
+    for k in (0..s).filter(|k| mask & (1 << k) != 0) {
+        idx[q] = k;
         q += 1;
     }
-    let mut out = [0.0; M];
-    if q == 1 {
-        out[idx[0]] = 1.0;
-        return Some(out);
-    }
-    // KKT system [2H 1; 1ᵀ 0][λ; μ] = [2c; 1], at most 9 × 9, Gaussian elimination with partial pivoting.
-    const N: usize = M + 1;
-    let n = q + 1;
-    let mut a = [[0.0f64; N + 1]; N];
-    for i in 0..q {
-        for j in 0..q {
-            a[i][j] = 2.0 * h[idx[i]][idx[j]];
+    let n = q - 1;
+    let a = &z[idx[0]];
+    let mut d = [[0.0f32; M]; M];
+    let mut r = [0.0f32; M];
+    for i in 0..n {
+        for j in 0..m {
+            d[i][j] = z[idx[i + 1]][j] - a[j];
         }
-        a[i][q] = 1.0;
-        a[q][i] = 1.0;
-        a[i][n] = 2.0 * c[idx[i]];
     }
-    a[q][n] = 1.0;
-    let scale = a.iter().take(n).flat_map(|r| r[..n].iter()).fold(0.0f64, |s, v| s.max(v.abs()));
+    for j in 0..m {
+        r[j] = target[j] - a[j];
+    }
+    let mut g = [[0.0f32; M]; M]; // the augmented system [DᵀD | Dᵀr], n ≤ 7 rows
+    for i in 0..n {
+        for k in 0..n {
+            g[i][k] = dot(m, &d[i], &d[k]);
+        }
+        g[i][n] = dot(m, &d[i], &r);
+    }
+    let scale = (0..n).fold(0.0f32, |s, i| s.max(g[i][i]));
     for col in 0..n {
-        let pivot = (col..n).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
-        if a[pivot][col].abs() <= 1e-12 * scale {
+        let pivot = (col..n).max_by(|&x, &y| g[x][col].abs().total_cmp(&g[y][col].abs()))?;
+        if g[pivot][col].abs() <= 1e-6 * scale {
             return None;
         }
-        a.swap(col, pivot);
+        g.swap(col, pivot);
         for row in 0..n {
             if row != col {
-                let f = a[row][col] / a[col][col];
+                let f = g[row][col] / g[col][col];
                 for k in col..=n {
-                    a[row][k] -= f * a[col][k];
+                    g[row][k] -= f * g[col][k];
                 }
             }
         }
     }
+    let mut out = [0.0f32; M];
+    let mut first = 1.0f32;
+    for i in 0..n {
+        let mu = g[i][n] / g[i][i];
+        out[idx[i + 1]] = mu;
+        first -= mu;
+    }
+    out[idx[0]] = first;
+    // Inside the face up to rounding; coordinates that are zero up to rounding snap to 0, so a query on
+    // an anchor yields exactly that anchor.
     let mut sum = 0.0;
-    for i in 0..q {
-        let l = a[i][n] / a[i][i];
-        if l.is_nan() || l < -1e-9 {
+    for &k in &idx[..q] {
+        if out[k].is_nan() || out[k] < -1e-5 {
             return None;
         }
-        // Snap coordinates that are zero up to rounding, for the same reason.
-        out[idx[i]] = if l < 1e-9 { 0.0 } else { l };
-        sum += out[idx[i]];
+        if out[k] < 1e-6 {
+            out[k] = 0.0;
+        }
+        sum += out[k];
     }
     if sum <= 0.0 {
         return None;

@@ -289,3 +289,49 @@ fn single_anchor_families_are_points_of_the_front() {
         .collect();
     assert_eq!(seen.len(), 3, "each preference should pick a different lone anchor");
 }
+
+#[test]
+fn rays_across_a_front_meet_it_where_scaled_objectives_are_proportional_to_the_preference() {
+    // One family: a chain of 6 anchors over most of the quarter circle, so rays between its end anchors
+    // all cross it. At the chosen point the scaled objectives must be parallel to ω (Tchebycheff).
+    for m in [2usize, 3] {
+        let s = synthetic(m, 11, 3, 1, if m == 2 { 6 } else { 4 });
+        let bytes = AlignedBytes::new(&s.encode().unwrap());
+        let file = FamilyFile::parse(bytes.as_bytes()).unwrap();
+        let mut rt = Runtime::<64>::streamed(file).unwrap();
+        let fam = file.family(0).unwrap();
+        let (sc, r) = (file.objective_scale(), file.reference_point());
+        let z = |f: &[f32]| -> Vec<f64> { (0..m).map(|j| ((f[j] - r[j]) / sc[j]) as f64).collect() };
+        let mut checked = 0;
+        for i in 0..200u32 {
+            // Preferences drawn inside the cone of the family's anchors: convex combinations of them.
+            let mut w = vec![0.0f64; m];
+            let mut total = 0.0;
+            for k in 0..fam.num_anchors() {
+                let c = ((i as usize * 7919 + k * 104729) % 1000) as f64 / 1000.0 + 0.01;
+                total += c;
+                for (wj, zj) in w.iter_mut().zip(z(fam.anchor(k).unwrap().objectives)) {
+                    *wj += c * zj;
+                }
+            }
+            let w: Vec<f32> = w.iter().map(|v| (v / total) as f32).collect();
+            let sel = rt.set_preference(&w).unwrap().clone();
+            if sel.distance > pgmorl_runtime::select::MEET_TOLERANCE {
+                // Only m = 3 can miss: a convex combination of all anchors may fall outside the
+                // triangulated patch near its curved edge.
+                assert_eq!(m, 3, "a ray inside a 2-objective chain must meet it: {w:?} {sel:?}");
+                continue;
+            }
+            let p = z(&sel.objectives);
+            let norm_w = w.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
+            let norm_p = p.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for j in 0..m {
+                let (a, b) = (p[j] / norm_p, w[j] as f64 / norm_w);
+                assert!((a - b).abs() < 1e-4, "m={m} {w:?}: point {p:?} not along the ray");
+            }
+            assert!(sel.coords.iter().all(|&c| (0.0..=1.0).contains(&c)));
+            checked += 1;
+        }
+        assert!(checked > 100, "m={m}: only {checked} rays met the front");
+    }
+}

@@ -154,7 +154,7 @@ fn run<const W: usize>(
         dense(&params[0][offset..offset + len], n, k, src, &mut y[..k]);
         if coords[0] != 1.0 || params.len() > 1 {
             y[..k].iter_mut().for_each(|v| *v *= coords[0]);
-            for (p, &c) in params.iter().zip(coords).skip(1) {
+            for (p, &c) in params[1..].iter().zip(&coords[1..]) {
                 dense(&p[offset..offset + len], n, k, src, &mut term[..k]);
                 for (v, t) in y[..k].iter_mut().zip(&term[..k]) {
                     *v += c * *t;
@@ -176,9 +176,11 @@ fn check_len(got: usize, expected: usize, err: fn(usize, usize) -> Error) -> Res
 /// evaluation compute identical normalisation statistics.
 #[inline]
 pub(crate) fn blend_value(records: &[&[f32]], coords: &[f32], i: usize) -> f32 {
+    // Indexed rather than `zip(..).skip(1)`: on thumbv7em the iterator version calls `Zip::nth`
+    // out of line for every element.
     let mut v = coords[0] * records[0][i];
-    for (r, &c) in records.iter().zip(coords).skip(1) {
-        v += c * r[i];
+    for k in 1..records.len().min(coords.len()) {
+        v += coords[k] * records[k][i];
     }
     v
 }
@@ -197,7 +199,7 @@ pub(crate) fn blend_into(records: &[&[f32]], coords: &[f32], out: &mut [f32]) {
     for (o, &r) in out.iter_mut().zip(records[0]) {
         *o = coords[0] * r;
     }
-    for (record, &c) in records.iter().zip(coords).skip(1) {
+    for (record, &c) in records[1..].iter().zip(&coords[1..]) {
         for (o, &r) in out.iter_mut().zip(*record) {
             *o += c * r;
         }

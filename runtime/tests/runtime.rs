@@ -335,3 +335,14 @@ fn rays_across_a_front_meet_it_where_scaled_objectives_are_proportional_to_the_p
         assert!(checked > 100, "m={m}: only {checked} rays met the front");
     }
 }
+
+#[test]
+fn public_types_can_cross_threads() {
+    // A controller may live in an RTOS task or an interrupt-safe static; these are plain data.
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<FamilyFile<'static>>();
+    send_sync::<Runtime<'static, 'static, 64>>();
+    send_sync::<pgmorl_runtime::Selection>();
+    send_sync::<Error>();
+    send_sync::<FormatError>();
+}

@@ -55,6 +55,12 @@ fn main() -> ! {
     // SAFETY: `main` runs once and is the only code that ever references CACHE.
     let cache: &'static mut [f32] = unsafe { &mut *core::ptr::addr_of_mut!(CACHE) };
     region("empty", "", || ());
+    // The activation alone: 64 tanh, as in one hidden layer.
+    let mut hidden = [0.0f32; 64];
+    for (i, h) in hidden.iter_mut().enumerate() {
+        *h = i as f32 * 0.1 - 3.2;
+    }
+    region("tanh64", "", || pgmorl_runtime::activation::apply(pgmorl_format::Activation::Tanh, black_box(&mut hidden)));
     let files: [(&str, &'static [u8]); 4] = [
         ("hopper", embed!("bench_hopper.pgmf")),
         ("walker2d", embed!("bench_walker2d.pgmf")),
@@ -86,6 +92,12 @@ fn main() -> ! {
         let _ = region("act_cached/", name, || cached.act(black_box(&obs[..d]), &mut action[..a]).is_ok());
         let _ = region("set_preference_streamed/", name, || streamed.set_preference(black_box(&pref)).is_ok());
         let _ = region("act_streamed/", name, || streamed.act(black_box(&obs[..d]), &mut action[..a]).is_ok());
+        // The MLP alone on the anchor's parameters (no normalisation, no action scaling).
+        let mut scratch = pgmorl_runtime::Scratch::<W>::new();
+        let arch = *file.architecture();
+        let _ = region("forward/", name, || {
+            pgmorl_runtime::mlp::forward(&arch, a0.params, black_box(&obs[..d]), &mut action[..a], &mut scratch).is_ok()
+        });
         hprintln!("macs {} {}", name, file.architecture().param_count());
     }
     hprintln!("done");

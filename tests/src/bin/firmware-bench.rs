@@ -84,6 +84,15 @@ fn main() {
         );
     }
     println!();
+    let forward: Vec<String> = ["hopper", "walker2d", "ant", "humanoid"]
+        .iter()
+        .filter_map(|n| figure(&format!("forward/{n}")).map(|(c, _)| format!("{n} {c}")))
+        .collect();
+    println!("MLP alone (`mlp::forward`, no normalisation or scaling): {}", forward.join(", "));
+    if let Some((c, _)) = figure("tanh64") {
+        println!("64 tanh (`activation::apply`): {c} instructions, {:.1} per tanh", c as f64 / 64.0);
+    }
+    println!();
     let sections = firmware::sections(&elf);
     let size = |n: &str| sections.iter().find(|(s, _)| s == n).map_or(0, |(_, v)| *v);
     println!(

@@ -1,0 +1,159 @@
+//! Environment throughput: single-thread control steps per second for every environment `make` can
+//! build, and the batch throughput on a rayon pool.
+//!
+//! ```text
+//! envbench [--seconds S] [--threads N] [--batch N] [--only NAME] [--json]
+//! ```
+//! Actions are uniform random in [-1, 1]; episodes reset on termination or truncation (the reset is
+//! timed too).
+
+use std::time::Instant;
+
+use pgmorl_envs::{BatchEnv, EnvError, MoEnv, NAMES, make};
+
+struct Args {
+    seconds: f64,
+    threads: usize,
+    batch: usize,
+    only: Option<String>,
+    json: bool,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut a = Args { seconds: 2.0, threads: 2, batch: 8, only: None, json: false };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
+        match flag.as_str() {
+            "--seconds" => a.seconds = value("--seconds")?.parse().map_err(|e| format!("--seconds: {e}"))?,
+            "--threads" => a.threads = value("--threads")?.parse().map_err(|e| format!("--threads: {e}"))?,
+            "--batch" => a.batch = value("--batch")?.parse().map_err(|e| format!("--batch: {e}"))?,
+            "--only" => a.only = Some(value("--only")?),
+            "--json" => a.json = true,
+            "-h" | "--help" => {
+                return Err("usage: envbench [--seconds S] [--threads N] [--batch N] [--only NAME] [--json]".into());
+            }
+            other => return Err(format!("unknown argument {other:?}")),
+        }
+    }
+    Ok(a)
+}
+
+/// xorshift64: cheap reproducible actions.
+struct Xs(u64);
+impl Xs {
+    fn fill(&mut self, out: &mut [f32]) {
+        for v in out {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            *v = (self.0 >> 40) as f32 / (1u64 << 23) as f32 - 1.0;
+        }
+    }
+}
+
+/// Control steps per second of one environment on this thread.
+fn single(env: &mut dyn MoEnv, seconds: f64) -> Result<f64, EnvError> {
+    let mut xs = Xs(0x9E37_79B9_7F4A_7C15);
+    let mut a = vec![0.0; env.spec().act_dim];
+    let mut episode = 0;
+    env.reset(episode);
+    // Warm-up, then timed chunks until the budget is spent.
+    for _ in 0..200 {
+        xs.fill(&mut a);
+        env.step(&a)?;
+    }
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        for _ in 0..256 {
+            xs.fill(&mut a);
+            let s = env.step(&a)?;
+            if s.terminated || s.truncated {
+                episode += 1;
+                env.reset(episode);
+            }
+        }
+        steps += 256;
+    }
+    Ok(steps as f64 / start.elapsed().as_secs_f64())
+}
+
+/// Total control steps per second of a batch on a pool of `threads`.
+fn batched(name: &str, n: usize, threads: usize, seconds: f64) -> Result<f64, String> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
+    pool.install(|| {
+        let mut b = BatchEnv::new(name, n).map_err(|e| e.to_string())?;
+        let mut xs = Xs(7);
+        let mut a = vec![0.0; n * b.spec().act_dim];
+        let start = Instant::now();
+        let mut steps = 0u64;
+        while start.elapsed().as_secs_f64() < seconds {
+            for _ in 0..32 {
+                xs.fill(&mut a);
+                b.step_autoreset(&a).map_err(|e| e.to_string())?;
+            }
+            steps += 32 * n as u64;
+        }
+        Ok(steps as f64 / start.elapsed().as_secs_f64())
+    })
+}
+
+fn main() {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(2);
+        }
+    };
+    let mut rows = Vec::new();
+    if !args.json {
+        println!("# envbench: {}s per measurement, batch of {} on {} threads", args.seconds, args.batch, args.threads);
+        println!("{:<13} {:>14} {:>11} {:>18}", "env", "steps/s (1 thr)", "sim s / s", "batch steps/s");
+    }
+    for &name in NAMES {
+        if args.only.as_deref().is_some_and(|o| o != name) {
+            continue;
+        }
+        let mut env = match make(name) {
+            Ok(e) => e,
+            Err(EnvError::UnknownEnv { .. }) => {
+                if !args.json {
+                    println!("{name:<13} skipped: not built yet (make returns UnknownEnv)");
+                }
+                rows.push(format!(r#"{{"env":"{name}","available":false}}"#));
+                continue;
+            }
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                std::process::exit(1);
+            }
+        };
+        let dt = env.spec().control_dt;
+        let one = match single(env.as_mut(), args.seconds) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                std::process::exit(1);
+            }
+        };
+        let many = match batched(name, args.batch, args.threads, args.seconds) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                std::process::exit(1);
+            }
+        };
+        if !args.json {
+            println!("{name:<13} {one:>14.0} {:>11.1} {many:>18.0}", one * f64::from(dt));
+        }
+        rows.push(format!(
+            r#"{{"env":"{name}","available":true,"control_dt":{dt},"steps_per_s":{one:.1},"batch_steps_per_s":{many:.1},"batch":{},"threads":{}}}"#,
+            args.batch, args.threads
+        ));
+    }
+    if args.json {
+        println!("[{}]", rows.join(","));
+    }
+}

@@ -1,0 +1,585 @@
+//! A planar articulated robot in a rapier2d world, built from a [`Model`].
+//!
+//! The state is exposed in MuJoCo's generalized coordinates (`qpos`, `qvel`) so that observations and
+//! rewards can be written exactly as in the reference code.
+
+use rapier2d::prelude::*;
+
+use super::model::{Fluid, MassProps, Model};
+use crate::rng::SplitMix64;
+
+/// How a link hangs on its parent.
+#[derive(Debug, Clone, Copy)]
+enum JointHandle {
+    Multibody(MultibodyJointHandle),
+    Impulse,
+}
+
+/// Per-link runtime data.
+#[derive(Debug, Clone, Copy)]
+struct Link {
+    body: RigidBodyHandle,
+    parent: Option<usize>,
+    joint: Option<JointHandle>,
+    /// Unwrapped absolute angle (rapier sign), accumulated from wrapped per-step deltas so that
+    /// unlimited hinges report MuJoCo-like unbounded angles.
+    angle: f32,
+    /// Fluid-model box coefficients: (axial quadratic, lateral quadratic, yaw quadratic, linear viscous,
+    /// angular viscous), in the body's principal frame.
+    drag: [f32; 5],
+    mass: f32,
+    inertia: f32,
+}
+
+/// A robot, its world and its floor.
+pub(crate) struct Sim {
+    model: Model,
+    world: PhysicsWorld,
+    links: Vec<Link>,
+    /// Root-body-local position of MuJoCo's root frame (where the slide joints measure).
+    root_origin_local: Vector,
+    mass_props: Vec<MassProps>,
+    /// Torques (rapier sign) of the current control step, one per hinge in body order.
+    torques: Vec<f32>,
+}
+
+/// Wraps an angle difference to `(-π, π]`.
+fn wrap(a: f32) -> f32 {
+    let two_pi = std::f32::consts::TAU;
+    let mut a = a % two_pi;
+    if a > std::f32::consts::PI {
+        a -= two_pi;
+    } else if a <= -std::f32::consts::PI {
+        a += two_pi;
+    }
+    a
+}
+
+fn v2(p: [f32; 2]) -> Vector {
+    Vector::new(p[0], p[1])
+}
+
+/// 2D cross product ω × r.
+fn cross(w: f32, r: Vector) -> Vector {
+    Vector::new(-w * r.y, w * r.x)
+}
+
+/// Inertia-box fluid coefficients (rapier.md §5.1; MuJoCo `fluid.rst`) for a planar body whose principal
+/// axes are local x (along the capsule), local y (in-plane lateral) and z (out of plane).
+fn drag_coefficients(fluid: Fluid, mass: f32, i_axial: f32, i_perp: f32) -> [f32; 5] {
+    // Inertia about local x (axial), y and z (both perpendicular).
+    let (ixx, iyy, izz) = (i_axial, i_perp, i_perp);
+    let k = 3.0 / (2.0 * mass);
+    let rx = (k * (iyy + izz - ixx)).max(0.0).sqrt();
+    let ry = (k * (ixx + izz - iyy)).max(0.0).sqrt();
+    let rz = (k * (ixx + iyy - izz)).max(0.0).sqrt();
+    let rho = fluid.density;
+    let beta = fluid.viscosity;
+    let req = (rx + ry + rz) / 3.0;
+    let pi = std::f32::consts::PI;
+    [
+        2.0 * rho * ry * rz,
+        2.0 * rho * rx * rz,
+        0.5 * rho * rz * (rx.powi(4) + ry.powi(4)),
+        6.0 * beta * pi * req,
+        8.0 * beta * pi * req.powi(3),
+    ]
+}
+
+/// Drag force along one axis, capped so that one step cannot reverse that velocity component: an
+/// implicit-like guard for the explicit quadratic term (rapier.md §5.2).
+fn drag_1d(v: f32, quad: f32, lin: f32, inv_inertia_dt: f32) -> f32 {
+    let f = -quad * v.abs() * v - lin * v;
+    let cap = v.abs() / inv_inertia_dt;
+    f.clamp(-cap, cap)
+}
+
+impl Sim {
+    /// Builds the robot at its rest pose, then perturbs `qpos`/`qvel` with uniform noise of half-width
+    /// `pos_noise`/`vel_noise` (Gymnasium's reset), drawn from `rng`. `vel_normal` draws the velocity
+    /// noise from a normal distribution instead (Gymnasium's HalfCheetah).
+    pub(crate) fn new(model: &Model, rng: &mut SplitMix64, pos_noise: f32, vel_noise: f32, vel_normal: bool) -> Self {
+        let mass_props = model.mass_props();
+        let n = model.bodies.len();
+        let mut qpos_noise = vec![0.0f32; n + 2];
+        let mut qvel_noise = vec![0.0f32; n + 2];
+        for q in &mut qpos_noise {
+            *q = rng.uniform(-pos_noise, pos_noise);
+        }
+        for q in &mut qvel_noise {
+            *q = if vel_normal { vel_noise * rng.normal() } else { rng.uniform(-vel_noise, vel_noise) };
+        }
+
+        let mut world = PhysicsWorld::new();
+        world.gravity = if model.gravity { Vector::new(0.0, -9.81) } else { Vector::ZERO };
+        world.integration_parameters.dt = model.dt;
+        world.integration_parameters.num_solver_iterations = model.solver_iterations;
+        let robot_groups = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
+        if let Some(friction) = model.floor_friction {
+            let floor = world.insert_body(RigidBodyBuilder::fixed());
+            world.insert_collider(
+                ColliderBuilder::cuboid(5000.0, 1.0)
+                    .translation(Vector::new(0.0, -1.0))
+                    .friction(friction)
+                    .friction_combine_rule(CoefficientCombineRule::Max)
+                    .collision_groups(InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And)),
+                Some(floor),
+            );
+        }
+
+        // Impulse joints keep whatever poses the bodies are created with, so the initial noise is baked
+        // into the poses by forward kinematics; multibodies get it through their coordinates below.
+        let poses =
+            if model.multibody { vec![(0.0, Vector::ZERO); n] } else { rest_fk(model, &mass_props, &qpos_noise) };
+
+        let mut links = Vec::with_capacity(n);
+        for (i, (def, mp)) in model.bodies.iter().zip(&mass_props).enumerate() {
+            let com = v2(mp.com);
+            let (angle, shift) = poses[i];
+            let rb = RigidBodyBuilder::dynamic()
+                .translation(com + shift)
+                .rotation(angle)
+                .can_sleep(false)
+                .additional_mass_properties(MassProperties::new(Vector::ZERO, mp.mass, mp.inertia));
+            let handle = world.insert_body(rb);
+            if model.floor_friction.is_some() {
+                for g in &def.geoms {
+                    world.insert_collider(
+                        ColliderBuilder::capsule_from_endpoints(v2(g.a) - com, v2(g.b) - com, g.radius)
+                            .density(0.0)
+                            .friction(g.friction)
+                            .friction_combine_rule(CoefficientCombineRule::Max)
+                            .collision_groups(robot_groups),
+                        Some(handle),
+                    );
+                }
+            }
+            let drag = match model.fluid {
+                Some(fluid) => {
+                    let g = def.geoms[0];
+                    let half = 0.5 * (v2(g.b) - v2(g.a)).length();
+                    let (m, _) = super::model::capsule_mass_inertia(
+                        f64::from(g.radius),
+                        f64::from(half),
+                        f64::from(model.density),
+                    );
+                    // Axial inertia of the capsule: cylinder r²/2 plus two hemispheres 2r²/5.
+                    let r = f64::from(g.radius);
+                    let cyl = f64::from(model.density) * std::f64::consts::PI * r * r * 2.0 * f64::from(half);
+                    let sph = m - cyl;
+                    let i_axial = (cyl * r * r / 2.0 + sph * 0.4 * r * r) as f32;
+                    drag_coefficients(fluid, mp.mass, i_axial, mp.inertia)
+                }
+                None => [0.0; 5],
+            };
+            links.push(Link {
+                body: handle,
+                parent: def.parent,
+                joint: None,
+                angle,
+                drag,
+                mass: mp.mass,
+                inertia: mp.inertia,
+            });
+        }
+
+        for (i, def) in model.bodies.iter().enumerate() {
+            let (Some(p), Some(h)) = (def.parent, def.hinge) else { continue };
+            let anchor = v2(h.anchor);
+            let mut jb = RevoluteJointBuilder::new()
+                .local_anchor1(anchor - v2(mass_props[p].com))
+                .local_anchor2(anchor - v2(mass_props[i].com))
+                .contacts_enabled(false);
+            if let Some([lo, hi]) = h.range {
+                // MuJoCo angle = sign × rapier angle.
+                let (a, b) = (model.hinge_sign * lo, model.hinge_sign * hi);
+                jb = jb.limits([a.min(b), a.max(b)]);
+            }
+            let (pb, cb) = (links[p].body, links[i].body);
+            links[i].joint = Some(if model.multibody {
+                match world.insert_multibody_joint(pb, cb, jb) {
+                    Some(handle) => JointHandle::Multibody(handle),
+                    // The models are trees by construction; a failure here is a bug in the tables.
+                    None => unreachable!("planar model {} is not a tree", def.name),
+                }
+            } else {
+                world.insert_impulse_joint(pb, cb, jb);
+                JointHandle::Impulse
+            });
+        }
+
+        let root_origin_local = v2(model.root_origin) - v2(mass_props[0].com);
+        let mut sim = Sim {
+            model: model.clone(),
+            world,
+            links,
+            root_origin_local,
+            mass_props,
+            torques: vec![0.0; model.num_hinges()],
+        };
+        if model.multibody {
+            sim.init_multibody(&qpos_noise, &qvel_noise);
+        } else {
+            sim.set_chain_velocities(&qvel_noise);
+        }
+        for l in &mut sim.links {
+            l.angle = sim.world.bodies[l.body].rotation().angle();
+        }
+        sim
+    }
+
+    /// Sets MuJoCo parameters on the multibody DoFs and applies the initial-state noise.
+    fn init_multibody(&mut self, qpos_noise: &[f32], qvel_noise: &[f32]) {
+        let Some(JointHandle::Multibody(h)) = self.links.iter().find_map(|l| l.joint) else { return };
+        let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
+        // A new multibody's root only becomes a free joint (3 extra DoFs, taking the body pose) at its
+        // first forward kinematics; do it now so the DoF indices below are final.
+        mb.forward_kinematics(&self.world.bodies, true);
+        let ndofs = mb.ndofs();
+        let mut disp = vec![0.0f32; ndofs];
+        let mut vel = vec![0.0f32; ndofs];
+        // Root: 3 free DoFs (x, y, θ). Rapier's default angular damping of 0.1 must go (MuJoCo's root has none).
+        for k in 0..3.min(ndofs) {
+            mb.damping_mut()[k] = 0.0;
+            mb.armature_mut()[k] = 0.0;
+            disp[k] = qpos_noise[k];
+            vel[k] = qvel_noise[k];
+        }
+        for (i, def) in self.model.bodies.iter().enumerate() {
+            let (Some(hinge), Some(JointHandle::Multibody(jh))) = (def.hinge, self.links[i].joint) else { continue };
+            let Some((_, link_id)) = self.world.multibody_joints.get(jh) else { continue };
+            let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
+            let Some(link) = mb.link(link_id) else { continue };
+            let dof = link.assembly_id();
+            mb.damping_mut()[dof] = hinge.damping;
+            mb.armature_mut()[dof] = hinge.armature;
+            if hinge.stiffness > 0.0
+                && let Some(link) = mb.link_mut(link_id)
+            {
+                // Axis index DIM (= 2) is the angular DoF of a 2D joint; the rest angle is 0 as in the XML.
+                link.joint.set_spring(2, hinge.stiffness, 0.0);
+            }
+            disp[dof] = qpos_noise[i + 2];
+            vel[dof] = qvel_noise[i + 2];
+        }
+        let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().copy_from_slice(&vel);
+        mb.forward_kinematics(&self.world.bodies, false);
+        mb.update_rigid_bodies(&mut self.world.bodies, true);
+        // Rigid-body velocities are only refreshed by the next step; set them now so the first observation
+        // is consistent with the state.
+        let mut q_dot = vec![0.0f32; self.links.len() + 2];
+        q_dot[..3].copy_from_slice(&vel[..3]);
+        for (i, l) in self.links.iter().enumerate().skip(1) {
+            if let Some(JointHandle::Multibody(jh)) = l.joint
+                && let Some((mb, link_id)) = self.world.multibody_joints.get(jh)
+                && let Some(link) = mb.link(link_id)
+            {
+                q_dot[i + 2] = vel[link.assembly_id()];
+            }
+        }
+        self.set_chain_velocities(&q_dot);
+    }
+
+    /// Sets every body's velocity from generalized velocities in rapier sign: root (vx, vy, ω) of its
+    /// COM, then one hinge rate per non-root body.
+    fn set_chain_velocities(&mut self, q_dot: &[f32]) {
+        let n = self.links.len();
+        let mut vels: Vec<(Vector, f32)> = Vec::with_capacity(n);
+        vels.push((Vector::new(q_dot[0], q_dot[1]), q_dot[2]));
+        for i in 1..n {
+            let l = self.links[i];
+            let p = l.parent.unwrap_or(0);
+            let (vp, wp) = vels[p];
+            let rb_p = &self.world.bodies[self.links[p].body];
+            let rb_c = &self.world.bodies[l.body];
+            let cp = rb_p.center_of_mass();
+            let cc = rb_c.center_of_mass();
+            let anchor = match self.model.bodies[i].hinge {
+                Some(h) => rb_c.position().transform_point(v2(h.anchor) - v2(self.mass_props[i].com)),
+                None => cc,
+            };
+            let qd = q_dot[i + 2];
+            let wc = wp + qd;
+            let vc = vp + cross(wp, cc - cp) + cross(qd, cc - anchor);
+            vels.push((vc, wc));
+        }
+        for (l, (v, w)) in self.links.iter().zip(vels) {
+            let rb = &mut self.world.bodies[l.body];
+            rb.set_linvel(v, true);
+            rb.set_angvel(w, true);
+        }
+    }
+
+    /// Simulates one control step with hinge controls `ctrl` (MuJoCo's `data.ctrl`, already scaled).
+    pub(crate) fn step(&mut self, ctrl: &[f32]) {
+        let sign = self.model.hinge_sign;
+        let mut k = 0;
+        for def in &self.model.bodies {
+            if let Some(h) = def.hinge {
+                self.torques[k] = sign * h.gear * ctrl[k];
+                k += 1;
+            }
+        }
+        for _ in 0..self.model.frame_skip {
+            // User forces persist across steps, so they are rebuilt from scratch each time.
+            for l in &self.links {
+                let rb = &mut self.world.bodies[l.body];
+                rb.reset_torques(false);
+                rb.reset_forces(false);
+            }
+            self.apply_torques();
+            if self.model.fluid.is_some() {
+                self.apply_drag();
+            }
+            self.world.step();
+            for l in &mut self.links {
+                let a = self.world.bodies[l.body].rotation().angle();
+                l.angle += wrap(a - wrap(l.angle));
+            }
+        }
+    }
+
+    /// Equal and opposite hinge torques: a pure generalized force on each joint DoF.
+    fn apply_torques(&mut self) {
+        let mut k = 0;
+        for i in 0..self.links.len() {
+            if self.model.bodies[i].hinge.is_none() {
+                continue;
+            }
+            let tau = self.torques[k];
+            k += 1;
+            let l = self.links[i];
+            let p = l.parent.unwrap_or(0);
+            self.world.bodies[l.body].add_torque(tau, false);
+            self.world.bodies[self.links[p].body].add_torque(-tau, false);
+        }
+    }
+
+    /// MuJoCo's inertia-box fluid forces, applied at each body's COM in its local frame.
+    fn apply_drag(&mut self) {
+        let dt = self.model.dt;
+        for l in &self.links {
+            let rb = &mut self.world.bodies[l.body];
+            let rot = *rb.rotation();
+            let v = rot.inverse_transform_vector(rb.linvel());
+            let w = rb.angvel();
+            let [ax, lat, yaw, lin, ang] = l.drag;
+            let inv_m = dt / l.mass;
+            let fx = drag_1d(v.x, ax, lin, inv_m);
+            let fy = drag_1d(v.y, lat, lin, inv_m);
+            let tz = drag_1d(w, yaw, ang, dt / l.inertia);
+            rb.add_force(rot.transform_vector(Vector::new(fx, fy)), false);
+            rb.add_torque(tz, false);
+        }
+    }
+
+    /// MuJoCo-style `qpos`: root x, root z (or y), root angle, then one angle per hinge.
+    pub(crate) fn qpos(&self) -> Vec<f32> {
+        let root = &self.world.bodies[self.links[0].body];
+        let o = root.position().transform_point(self.root_origin_local);
+        let mut q = Vec::with_capacity(self.links.len() + 2);
+        q.push(o.x - self.model.root_origin[0]);
+        q.push(o.y + self.model.qpos1_offset);
+        q.push(self.model.root_sign * self.links[0].angle);
+        for l in &self.links[1..] {
+            let p = l.parent.unwrap_or(0);
+            q.push(self.model.hinge_sign * (l.angle - self.links[p].angle));
+        }
+        q
+    }
+
+    /// MuJoCo-style `qvel`: velocity of the root frame origin, root angular rate, hinge rates.
+    pub(crate) fn qvel(&self) -> Vec<f32> {
+        let root = &self.world.bodies[self.links[0].body];
+        let r = root.rotation().transform_vector(self.root_origin_local);
+        let v = root.linvel() + cross(root.angvel(), r);
+        let mut q = Vec::with_capacity(self.links.len() + 2);
+        q.push(v.x);
+        q.push(v.y);
+        q.push(self.model.root_sign * root.angvel());
+        for l in &self.links[1..] {
+            let p = l.parent.unwrap_or(0);
+            let w = self.world.bodies[l.body].angvel() - self.world.bodies[self.links[p].body].angvel();
+            q.push(self.model.hinge_sign * w);
+        }
+        q
+    }
+
+    /// x of MuJoCo's root frame origin (`qpos[0]` before subtracting the rest position).
+    pub(crate) fn root_x(&self) -> f32 {
+        let root = &self.world.bodies[self.links[0].body];
+        root.position().transform_point(self.root_origin_local).x
+    }
+
+    /// World-space capsule endpoints and radius of every geom, for rendering and ground checks.
+    pub(crate) fn capsules(&self) -> Vec<([f32; 2], [f32; 2], f32)> {
+        let mut out = Vec::new();
+        for (i, def) in self.model.bodies.iter().enumerate() {
+            let pose = self.world.bodies[self.links[i].body].position();
+            let com = v2(self.mass_props[i].com);
+            for g in &def.geoms {
+                let a = pose.transform_point(v2(g.a) - com);
+                let b = pose.transform_point(v2(g.b) - com);
+                out.push(([a.x, a.y], [b.x, b.y], g.radius));
+            }
+        }
+        out
+    }
+
+    /// Largest linear (m/s) and angular (rad/s) body speed.
+    pub(crate) fn max_speeds(&self) -> (f32, f32) {
+        let mut lin = 0.0f32;
+        let mut ang = 0.0f32;
+        for l in &self.links {
+            let rb = &self.world.bodies[l.body];
+            lin = lin.max(rb.linvel().length());
+            ang = ang.max(rb.angvel().abs());
+        }
+        (lin, ang)
+    }
+
+    /// Whether every body state is finite.
+    pub(crate) fn is_finite(&self) -> bool {
+        self.links.iter().all(|l| {
+            let rb = &self.world.bodies[l.body];
+            rb.translation().is_finite() && rb.linvel().is_finite() && rb.angvel().is_finite() && l.angle.is_finite()
+        })
+    }
+
+    /// Total linear momentum (kg·m/s), for conservation checks.
+    #[cfg(test)]
+    pub(crate) fn momentum(&self) -> Vector {
+        self.links.iter().map(|l| self.world.bodies[l.body].linvel() * l.mass).fold(Vector::ZERO, |a, b| a + b)
+    }
+
+    /// Mass properties of every body.
+    #[cfg(test)]
+    pub(crate) fn mass_props(&self) -> &[MassProps] {
+        &self.mass_props
+    }
+}
+
+/// Forward kinematics of the rest pose perturbed by `qpos` noise (rapier sign is irrelevant for symmetric
+/// noise): returns, per body, its angle and the shift of its COM from the rest COM.
+fn rest_fk(model: &Model, mp: &[MassProps], qpos: &[f32]) -> Vec<(f32, Vector)> {
+    // Each body's transform maps rest world points to current world points: x ↦ R(φ)x + t.
+    let n = model.bodies.len();
+    let mut tf: Vec<(f32, Vector)> = Vec::with_capacity(n);
+    let rot = |phi: f32, p: Vector| Vector::new(phi.cos() * p.x - phi.sin() * p.y, phi.sin() * p.x + phi.cos() * p.y);
+    let c0 = v2(mp[0].com);
+    let phi0 = qpos[2];
+    tf.push((phi0, c0 + Vector::new(qpos[0], qpos[1]) - rot(phi0, c0)));
+    for (i, def) in model.bodies.iter().enumerate().skip(1) {
+        let p = def.parent.unwrap_or(0);
+        let (phi_p, t_p) = tf[p];
+        let a = def.hinge.map_or(v2(mp[i].com), |h| v2(h.anchor));
+        let phi = phi_p + qpos[i + 2];
+        tf.push((phi, t_p + rot(phi_p, a) - rot(phi, a)));
+    }
+    tf.iter()
+        .zip(mp)
+        .map(|(&(phi, t), m)| {
+            let c = v2(m.com);
+            (phi, rot(phi, c) + t - c)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planar::model;
+
+    #[test]
+    fn wrap_stays_in_range() {
+        for a in [-10.0f32, -3.2, -1.0, 0.0, 1.0, 3.2, 10.0] {
+            let w = wrap(a);
+            assert!(w > -std::f32::consts::PI - 1e-6 && w <= std::f32::consts::PI + 1e-6);
+            assert!(
+                ((a - w) / std::f32::consts::TAU).fract().abs() < 1e-4
+                    || ((a - w) / std::f32::consts::TAU).fract().abs() > 1.0 - 1e-4
+            );
+        }
+    }
+
+    #[test]
+    fn swimmer_drag_matches_rapier_md() {
+        let (m, i_perp) = model::capsule_mass_inertia(0.1, 0.5, 1000.0);
+        let c = drag_coefficients(Fluid { density: 4000.0, viscosity: 0.1 }, m as f32, 0.1738, i_perp as f32);
+        assert!((c[0] - 58.6).abs() < 0.5, "{c:?}");
+        assert!((c[1] - 389.0).abs() < 2.0, "{c:?}");
+        assert!((c[2] - 17.8).abs() < 0.2, "{c:?}");
+        assert!((c[3] - 0.46).abs() < 0.01, "{c:?}");
+        assert!((c[4] - 0.038).abs() < 0.002, "{c:?}");
+    }
+
+    #[test]
+    fn drag_never_reverses_velocity() {
+        assert_eq!(drag_1d(0.0, 100.0, 1.0, 0.1), 0.0);
+        let f = drag_1d(50.0, 1e6, 0.0, 0.01);
+        assert!(f < 0.0 && (f.abs() * 0.01) <= 50.0 + 1e-3);
+        assert!(drag_1d(-2.0, 10.0, 1.0, 1e-3) > 0.0);
+    }
+
+    #[test]
+    fn rest_qpos_matches_mujoco() {
+        let mut rng = SplitMix64::new(0);
+        let sim = Sim::new(&model::hopper(), &mut rng, 0.0, 0.0, false);
+        let q = sim.qpos();
+        assert_eq!(q.len(), 6);
+        assert!(q[0].abs() < 1e-6 && (q[1] - 1.25).abs() < 1e-6, "{q:?}");
+        assert!(q[2..].iter().all(|a| a.abs() < 1e-6));
+        let sim = Sim::new(&model::halfcheetah(), &mut rng, 0.0, 0.0, false);
+        let q = sim.qpos();
+        assert!(q[0].abs() < 1e-5 && q[1].abs() < 1e-5, "{q:?}");
+    }
+
+    /// Rapier's free multibody does not conserve linear momentum under internal torques; the error is first
+    /// order in the substep (rapier.md §5.3). Floating (no gravity, no floor) robots flailing with
+    /// `ctrl_k = sin(0.3 t + k)` for 5 s drift by (measured, rapier 0.36.1): Hopper 0.38 m, HalfCheetah
+    /// 0.47 m, Walker2d 1.6 m. On the floor, friction absorbs it; this guards against regressions.
+    #[test]
+    fn floating_multibody_com_drift_stays_bounded() {
+        for (mut m, bound) in [(model::hopper(), 0.5), (model::halfcheetah(), 0.6), (model::walker2d(), 2.0)] {
+            m.gravity = false;
+            m.floor_friction = None;
+            let mut rng = SplitMix64::new(1);
+            let mut sim = Sim::new(&m, &mut rng, 0.0, 0.0, false);
+            let com = |s: &Sim| {
+                let total: f32 = s.mass_props().iter().map(|p| p.mass).sum();
+                s.links
+                    .iter()
+                    .map(|l| s.world.bodies[l.body].center_of_mass() * l.mass)
+                    .fold(Vector::ZERO, |a, b| a + b)
+                    / total
+            };
+            let c0 = com(&sim);
+            let steps = (5.0 / (m.dt * m.frame_skip as f32)) as usize;
+            let n = m.num_hinges();
+            for t in 0..steps {
+                let ctrl: Vec<f32> = (0..n).map(|k| (t as f32 * 0.3 + k as f32).sin()).collect();
+                sim.step(&ctrl);
+            }
+            let drift = (com(&sim) - c0).length();
+            assert!(drift < bound, "{} links: COM drifted {drift} m in 5 s", m.bodies.len());
+        }
+    }
+
+    #[test]
+    fn free_swimmer_conserves_momentum() {
+        // No fluid, no gravity, only internal torques: impulse joints must keep the momentum at zero.
+        let mut m = model::swimmer();
+        m.fluid = None;
+        let mut rng = SplitMix64::new(1);
+        let mut sim = Sim::new(&m, &mut rng, 0.0, 0.0, false);
+        for t in 0..500 {
+            let s = (t as f32 * 0.1).sin();
+            sim.step(&[s, -s]);
+        }
+        let p = sim.momentum();
+        let total: f32 = sim.mass_props().iter().map(|m| m.mass).sum();
+        assert!(p.length() / total < 1e-3, "momentum {p:?}");
+    }
+}

@@ -1,0 +1,284 @@
+//! MO-Ant (PGMORL's `environments/ant.py` with its `ant.xml`): objectives x speed and y speed.
+//!
+//! Model: Gymnasium's Ant geometry with PGMORL's motor gear 100; density 5, capsule radius 0.08, hinges
+//! with armature 1 and damping 1, the robot touching only the floor (`conaffinity = 0`). Control: 5 ×
+//! 0.01 s physics steps per action. Observation (27): `qpos[2:]` (torso height, torso quaternion
+//! w x y z, 8 hinge angles) and `qvel` (torso linear velocity in world axes, torso angular velocity in
+//! torso axes, 8 hinge rates), hinges in MuJoCo's order hip_1, ankle_1, …, hip_4, ankle_4.
+
+use super::rig::{Attach, Hinge, Link, Physics, Rig, Shape};
+use super::{finite, root_state};
+use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
+use rapier3d::prelude::*;
+
+/// Motor gear of every hinge (PGMORL's `ant.xml`; Gymnasium uses 150).
+pub(crate) const GEAR: f32 = 100.0;
+/// Weight of the control cost `Σa²` in both objectives.
+pub(crate) const CTRL_COST_WEIGHT: f32 = 0.5;
+/// Alive bonus added to both objectives every step.
+pub(crate) const SURVIVE_REWARD: f32 = 1.0;
+/// Physics steps per control step (MuJoCo `frame_skip`).
+const FRAME_SKIP: usize = 5;
+/// MuJoCo `timestep`.
+const DT: f32 = 0.01;
+/// Torso height at reset (`<body name="torso" pos="0 0 0.75">`).
+const TORSO_Z: f32 = 0.75;
+/// Hinge index driven by each action component: the `<actuator>` order of `ant.xml` is hip_4, ankle_4,
+/// hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3, while hinges are numbered in `qpos` order.
+pub(crate) const ACTUATOR_HINGE: [usize; 8] = [6, 7, 0, 1, 2, 3, 4, 5];
+
+static SPEC: EnvSpec = EnvSpec {
+    name: "ant",
+    obs_dim: 27,
+    act_dim: 8,
+    num_objectives: 2,
+    objective_names: &["x_speed", "y_speed"],
+    horizon: 500,
+    control_dt: DT * FRAME_SKIP as f32,
+};
+
+/// Physics settings: the MuJoCo timestep with 2 rapier substeps (limits overshoot by up to 4° under
+/// random actions against 2° with 4 substeps, at twice the speed), density 5, floor friction 1.
+const PHYSICS: Physics = Physics {
+    dt: DT,
+    solver_iterations: 2,
+    density: 5.0,
+    floor_friction: 1.0,
+    prediction_distance: 0.1,
+    self_collision: false,
+};
+
+/// The control cost `0.5·Σa²` of PGMORL's Ant.
+pub(crate) fn ctrl_cost(action: &[f32]) -> f32 {
+    CTRL_COST_WEIGHT * action.iter().map(|a| a * a).sum::<f32>()
+}
+
+/// Both objectives from the torso's planar velocity and the (clipped) action:
+/// `[vx + 1 − 0.5·Σa², vy + 1 − 0.5·Σa²]`.
+pub(crate) fn objectives(vx: f32, vy: f32, action: &[f32]) -> [f32; 2] {
+    let other = SURVIVE_REWARD - ctrl_cost(action);
+    [vx + other, vy + other]
+}
+
+/// The Ant's bodies, in MuJoCo's body order: torso, then per leg thigh (hip hinge about z) and shin
+/// (ankle hinge about a horizontal diagonal).
+pub(crate) fn model() -> Vec<Link> {
+    let deg = std::f32::consts::PI / 180.0;
+    let r = 0.08;
+    let torso = Vector::new(0.0, 0.0, TORSO_Z);
+    let legs: [(f32, f32, Vector, [f32; 2]); 4] = [
+        (1.0, 1.0, Vector::new(-1.0, 1.0, 0.0), [30.0, 70.0]),
+        (-1.0, 1.0, Vector::new(1.0, 1.0, 0.0), [-70.0, -30.0]),
+        (-1.0, -1.0, Vector::new(-1.0, 1.0, 0.0), [-70.0, -30.0]),
+        (1.0, -1.0, Vector::new(1.0, 1.0, 0.0), [30.0, 70.0]),
+    ];
+    let mut torso_shapes = vec![Shape::Sphere { center: torso, radius: 0.25 }];
+    for &(sx, sy, ..) in &legs {
+        // The welded `front_left_leg` etc. bodies carry these aux capsules; they are merged into the torso.
+        torso_shapes.push(Shape::Capsule { a: torso, b: torso + Vector::new(0.2 * sx, 0.2 * sy, 0.0), radius: r });
+    }
+    let mut links = vec![Link { parent: None, origin: torso, attach: Attach::Free, shapes: torso_shapes }];
+    for &(sx, sy, ankle_axis, range) in &legs {
+        let hip = torso + Vector::new(0.2 * sx, 0.2 * sy, 0.0);
+        let knee = hip + Vector::new(0.2 * sx, 0.2 * sy, 0.0);
+        let foot = knee + Vector::new(0.4 * sx, 0.4 * sy, 0.0);
+        links.push(Link {
+            parent: Some(0),
+            origin: hip,
+            attach: Attach::Hinge(Hinge {
+                axis: Vector::Z,
+                anchor: hip,
+                range: [-30.0 * deg, 30.0 * deg],
+                armature: 1.0,
+                damping: 1.0,
+                stiffness: 0.0,
+            }),
+            shapes: vec![Shape::Capsule { a: hip, b: knee, radius: r }],
+        });
+        links.push(Link {
+            parent: Some(links.len() - 1),
+            origin: knee,
+            attach: Attach::Hinge(Hinge {
+                axis: ankle_axis,
+                anchor: knee,
+                range: [range[0] * deg, range[1] * deg],
+                armature: 1.0,
+                damping: 1.0,
+                stiffness: 0.0,
+            }),
+            shapes: vec![Shape::Capsule { a: knee, b: foot, radius: r }],
+        });
+    }
+    links
+}
+
+/// The MO-Ant environment.
+pub struct Ant {
+    links: Vec<Link>,
+    physics: Physics,
+    rig: Rig,
+    steps: usize,
+    /// Optional Gymnasium-style healthy range of the torso height; PGMORL's Ant has none (`None`).
+    height_termination: Option<(f32, f32)>,
+}
+
+impl Ant {
+    /// PGMORL's Ant: terminates only on a non-finite state.
+    pub(crate) fn new() -> Self {
+        let links = model();
+        let rig = build(&links, PHYSICS);
+        Self { links, physics: PHYSICS, rig, steps: 0, height_termination: None }
+    }
+
+    /// Also terminates when the torso height leaves `[lo, hi]` (Gymnasium's Ant uses `[0.2, 1.0]`).
+    #[cfg(test)]
+    pub(crate) fn with_height_termination(lo: f32, hi: f32) -> Self {
+        let mut ant = Self::new();
+        ant.height_termination = Some((lo, hi));
+        ant
+    }
+
+    fn observe(&self) -> Vec<f32> {
+        let mut obs = Vec::with_capacity(SPEC.obs_dim);
+        let Some(torso) = self.rig.body(0) else { return vec![f32::NAN; SPEC.obs_dim] };
+        let (qpos, qvel) = root_state(torso);
+        obs.extend_from_slice(&qpos[2..]);
+        obs.extend((0..self.rig.num_hinges()).map(|k| self.rig.hinge_angle(k)));
+        obs.extend_from_slice(&qvel);
+        obs.extend((0..self.rig.num_hinges()).map(|k| self.rig.hinge_rate(k)));
+        obs
+    }
+
+    fn torso_xy(&self) -> (f32, f32) {
+        self.rig.body(0).map_or((f32::NAN, f32::NAN), |rb| {
+            let c = rb.center_of_mass();
+            (c.x, c.y)
+        })
+    }
+}
+
+fn build(links: &[Link], physics: Physics) -> Rig {
+    match Rig::build(links, physics, Pose::from_translation(Vector::new(0.0, 0.0, TORSO_Z))) {
+        Ok(rig) => rig,
+        // The model is a compile-time constant; a failure here is a bug in `model()`.
+        Err(e) => unreachable!("invalid ant model: {e:?}"),
+    }
+}
+
+impl MoEnv for Ant {
+    fn spec(&self) -> &EnvSpec {
+        &SPEC
+    }
+
+    /// PGMORL resets the Ant deterministically to `qpos0`, so the seed is not used: torso at 0.75 m,
+    /// every hinge at 0 (the ankles outside their range, which the limits correct in the first step).
+    fn reset(&mut self, _seed: u64) -> Vec<f32> {
+        self.rig = build(&self.links, self.physics);
+        self.steps = 0;
+        self.observe()
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
+        let a = check_action(&SPEC, action)?;
+        let mut torques = [0.0; 8];
+        for (&h, &u) in ACTUATOR_HINGE.iter().zip(&a) {
+            torques[h] = GEAR * u;
+        }
+        let (x0, y0) = self.torso_xy();
+        for _ in 0..FRAME_SKIP {
+            self.rig.step_with_torques(&self.links, &torques);
+        }
+        let (x1, y1) = self.torso_xy();
+        let dt = SPEC.control_dt;
+        let rewards = objectives((x1 - x0) / dt, (y1 - y0) / dt, &a).to_vec();
+        let obs = self.observe();
+        self.steps += 1;
+        // `state_vector()` is qpos and qvel, i.e. the observation plus the torso's x and y.
+        let mut terminated = !(finite(&obs) && x1.is_finite() && y1.is_finite());
+        if let Some((lo, hi)) = self.height_termination {
+            terminated |= !(lo..=hi).contains(&obs[0]);
+        }
+        Ok(Step { obs, rewards, terminated, truncated: self.steps >= SPEC.horizon })
+    }
+}
+
+#[cfg(test)]
+impl super::sanity::Probe for Ant {
+    fn rig(&self) -> &Rig {
+        &self.rig
+    }
+    fn rig_mut(&mut self) -> &mut Rig {
+        &mut self.rig
+    }
+    fn links(&self) -> &[Link] {
+        &self.links
+    }
+    fn steps(&self) -> usize {
+        self.steps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ctrl_cost_is_half_sum_of_squares() {
+        assert_eq!(ctrl_cost(&[0.0; 8]), 0.0);
+        assert!((ctrl_cost(&[1.0; 8]) - 4.0).abs() < 1e-6);
+        assert!((ctrl_cost(&[0.5, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]) - 0.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn objectives_add_speed_alive_bonus_and_ctrl_cost() {
+        assert_eq!(objectives(0.0, 0.0, &[0.0; 8]), [1.0, 1.0]);
+        assert_eq!(objectives(2.0, -1.0, &[0.0; 8]), [3.0, 0.0]);
+        let [x, y] = objectives(0.0, 0.0, &[1.0; 8]);
+        assert!((x + 3.0).abs() < 1e-6 && (y + 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn model_mass_matches_mujoco() {
+        let ant = Ant::new();
+        let total: f32 = (0..ant.links.len()).filter_map(|i| ant.rig.body(i)).map(|rb| rb.mass()).sum();
+        // MuJoCo: 0.911 kg with density 5 (spheres and capsules from geometry).
+        assert!((total - 0.911).abs() < 0.005, "total mass {total}");
+    }
+
+    #[test]
+    fn actuator_order_maps_every_hinge_once() {
+        let mut seen = [false; 8];
+        for &h in &ACTUATOR_HINGE {
+            seen[h] = true;
+        }
+        assert!(seen.iter().all(|&s| s));
+    }
+
+    #[test]
+    fn height_rule_terminates_a_low_torso() {
+        // The Ant settles with its torso well below 0.7 m, so this healthy range must end the episode.
+        let mut ant = Ant::with_height_termination(0.7, 1.0);
+        ant.reset(0);
+        let ended = (0..100).any(|_| ant.step(&[0.0; 8]).is_ok_and(|s| s.terminated));
+        assert!(ended);
+    }
+
+    #[test]
+    fn flipped_ant_does_not_terminate_under_pgmorl_rules() {
+        // PGMORL's Ant ends an episode only on a non-finite state: an upside-down Ant keeps going.
+        let links = model();
+        let flipped = Pose::from_parts(Vector::new(0.0, 0.0, 0.5), Rotation::from_rotation_x(std::f32::consts::PI));
+        let rig = match Rig::build(&links, PHYSICS, flipped) {
+            Ok(r) => r,
+            Err(e) => panic!("{e:?}"),
+        };
+        let mut ant = Ant { links, physics: PHYSICS, rig, steps: 0, height_termination: None };
+        for _ in 0..100 {
+            let s = ant.step(&[0.0; 8]).map_err(|e| e.to_string());
+            assert!(s.is_ok_and(|s| !s.terminated));
+        }
+        // It is really upside down: the torso's z axis points down.
+        let up = ant.rig.body(0).map(|rb| (*rb.rotation() * Vector::Z).z);
+        assert!(up.is_some_and(|u| u < -0.5), "{up:?}");
+    }
+}

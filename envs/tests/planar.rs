@@ -1,0 +1,328 @@
+//! Behavioural tests of the planar environments: determinism, long random and bang-bang runs, and
+//! objectives that behave as named.
+
+use pgmorl_envs::{EnvError, MoEnv, PlanarEnv, make};
+
+const PLANAR: &[&str] = &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "swimmer"];
+
+/// Steps of each long run; `PLANAR_STRESS_STEPS` overrides it (e.g. for a quick local run).
+fn stress_steps() -> usize {
+    std::env::var("PLANAR_STRESS_STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(100_000)
+}
+
+/// xorshift64*: a reproducible action source for the tests.
+struct Xs(u64);
+impl Xs {
+    fn next(&mut self) -> f32 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let r = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        ((r >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+}
+
+fn env(name: &str) -> PlanarEnv {
+    match PlanarEnv::new(name) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+#[test]
+fn make_builds_every_planar_env_with_its_dimensions() {
+    let dims = [(11, 3, 2), (11, 3, 3), (17, 6, 2), (17, 6, 2), (8, 2, 2)];
+    for (name, (obs, act, m)) in PLANAR.iter().zip(dims) {
+        let mut e = make(name).unwrap_or_else(|e| panic!("{e}"));
+        let s = e.spec().clone();
+        assert_eq!((s.obs_dim, s.act_dim, s.num_objectives, s.objective_names.len()), (obs, act, m, m), "{name}");
+        assert_eq!(s.horizon, 500);
+        assert_eq!(e.reset(3).len(), obs);
+        let step = e.step(&vec![0.0; act]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((step.obs.len(), step.rewards.len()), (obs, m));
+    }
+    assert!(matches!(PlanarEnv::new("nope"), Err(EnvError::UnknownEnv { .. })));
+    let mut h = env("hopper");
+    assert!(matches!(h.step(&[0.0; 2]), Err(EnvError::ActionDim { .. })));
+    assert!(matches!(h.step(&[0.0, f32::NAN, 0.0]), Err(EnvError::NonFiniteAction { index: 1, .. })));
+}
+
+#[test]
+fn same_seed_and_actions_give_bit_identical_trajectories() {
+    for name in PLANAR {
+        let run = || {
+            let mut e = env(name);
+            let mut xs = Xs(99);
+            let mut trace: Vec<u32> = e.reset(17).iter().map(|v| v.to_bits()).collect();
+            for _ in 0..300 {
+                let a: Vec<f32> = (0..e.spec().act_dim).map(|_| xs.next()).collect();
+                let s = e.step(&a).unwrap_or_else(|e| panic!("{e}"));
+                trace.extend(s.obs.iter().chain(&s.rewards).map(|v| v.to_bits()));
+                trace.push(u32::from(s.terminated));
+                if s.terminated {
+                    trace.extend(e.reset(5).iter().map(|v| v.to_bits()));
+                }
+            }
+            trace
+        };
+        assert_eq!(run(), run(), "{name} is not deterministic");
+        // The seed drives the initial-state noise.
+        let mut e = env(name);
+        assert_ne!(e.reset(1), e.reset(2), "{name}: the seed changes nothing");
+        assert_eq!(e.reset(1), e.reset(1));
+    }
+}
+
+/// Health bounds: finite state, no capsule deeper than this below the floor (MuJoCo's own soft contacts
+/// let the HalfCheetah's feet sink about 3 cm at rest), no body faster than these.
+const MAX_PENETRATION: f32 = 0.15;
+const MAX_LINEAR_SPEED: f32 = 25.0;
+const MAX_ANGULAR_SPEED: f32 = 80.0;
+
+fn stress(name: &str, bang_bang: bool) {
+    let mut e = env(name);
+    let act = e.spec().act_dim;
+    let mut xs = Xs(0x5eed ^ name.len() as u64 ^ u64::from(bang_bang));
+    let mut seed = 0;
+    e.reset(seed);
+    let (mut worst_depth, mut worst_lin, mut worst_ang) = (0.0f32, 0.0f32, 0.0f32);
+    for t in 0..stress_steps() {
+        let a: Vec<f32> = (0..act)
+            .map(|_| {
+                let u = xs.next();
+                if bang_bang { u.signum() } else { u }
+            })
+            .collect();
+        let s = e.step(&a).unwrap_or_else(|e| panic!("{e}"));
+        assert!(e.is_finite() && s.obs.iter().chain(&s.rewards).all(|v| v.is_finite()), "{name}: NaN at step {t}");
+        if e.has_floor() {
+            for c in e.capsules() {
+                worst_depth = worst_depth.max(c.radius - c.a[1].min(c.b[1]));
+            }
+        }
+        let (lin, ang) = e.max_body_speeds();
+        worst_lin = worst_lin.max(lin);
+        worst_ang = worst_ang.max(ang);
+        if s.terminated || s.truncated {
+            seed += 1;
+            e.reset(seed);
+        }
+    }
+    eprintln!(
+        "{name} {}: {} episodes, max penetration {worst_depth:.3} m, max speed {worst_lin:.1} m/s, {worst_ang:.1} rad/s",
+        if bang_bang { "bang-bang" } else { "random" },
+        seed
+    );
+    assert!(worst_depth < MAX_PENETRATION, "{name}: a body went {worst_depth} m into the floor");
+    assert!(worst_lin < MAX_LINEAR_SPEED, "{name}: linear speed {worst_lin}");
+    assert!(worst_ang < MAX_ANGULAR_SPEED, "{name}: angular speed {worst_ang}");
+}
+
+#[test]
+fn stress_hopper_random() {
+    stress("hopper", false);
+}
+#[test]
+fn stress_hopper_bang_bang() {
+    stress("hopper", true);
+}
+#[test]
+fn stress_hopper3_random() {
+    stress("hopper-3obj", false);
+}
+#[test]
+fn stress_hopper3_bang_bang() {
+    stress("hopper-3obj", true);
+}
+#[test]
+fn stress_halfcheetah_random() {
+    stress("halfcheetah", false);
+}
+#[test]
+fn stress_halfcheetah_bang_bang() {
+    stress("halfcheetah", true);
+}
+#[test]
+fn stress_walker2d_random() {
+    stress("walker2d", false);
+}
+#[test]
+fn stress_walker2d_bang_bang() {
+    stress("walker2d", true);
+}
+#[test]
+fn stress_swimmer_random() {
+    stress("swimmer", false);
+}
+#[test]
+fn stress_swimmer_bang_bang() {
+    stress("swimmer", true);
+}
+
+/// Runs an open-loop gait from the deterministic rest state; returns (steps survived, Σ rewards, x travelled,
+/// max torso height).
+fn gait(name: &str, steps: usize, f: impl Fn(usize) -> Vec<f32>) -> (usize, Vec<f32>, f32, f32) {
+    let mut e = env(name);
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    let mut sums = vec![0.0; e.spec().num_objectives];
+    let mut max_z = f32::MIN;
+    let mut n = 0;
+    for t in 0..steps {
+        let s = e.step(&f(t)).unwrap_or_else(|e| panic!("{e}"));
+        for (a, r) in sums.iter_mut().zip(&s.rewards) {
+            *a += r;
+        }
+        max_z = max_z.max(e.qpos()[1]);
+        n += 1;
+        if s.terminated {
+            break;
+        }
+    }
+    (n, sums, e.qpos()[0], max_z)
+}
+
+fn wave(t: usize, w: f32, phase: f32, dim: usize) -> Vec<f32> {
+    (0..dim).map(|k| (t as f32 * w + phase * k as f32).sin()).collect()
+}
+
+#[test]
+fn scripted_gaits_move_forward_and_speed_objectives_see_it() {
+    // Alive bonus per step, subtracted to isolate the speed term.
+    for (name, steps, bonus, w, phase) in
+        [("halfcheetah", 200, 1.0, 0.5, -1.3), ("swimmer", 200, 0.0, 0.25, -1.3), ("hopper", 200, 1.0, 0.5, 0.7)]
+    {
+        let dim = env(name).spec().act_dim;
+        let (n, sums, x, _) = gait(name, steps, |t| wave(t, w, phase, dim));
+        assert!(x > 0.5, "{name}: the gait moved {x} m");
+        assert!(sums[0] - bonus * n as f32 > 0.0, "{name}: speed objective {} over {n} steps", sums[0]);
+    }
+    // Walker: legs in anti-phase, knees bending on the swing.
+    let (n, sums, x, _) = gait("walker2d", 200, |t| {
+        let s = (t as f32 * 0.5).sin();
+        vec![0.6 * s, s.max(0.0), -0.5 * s, -0.6 * s, (-s).max(0.0), 0.5 * s]
+    });
+    assert!(x > 0.3 && sums[0] - n as f32 > 0.0, "walker2d moved {x} m in {n} steps");
+    // The swimmer's speed objective is exactly Δx/dt: its sum times dt is the distance.
+    let (_, sums, x, _) = gait("swimmer", 200, |t| wave(t, 0.25, -1.3, 2));
+    let dt = env("swimmer").spec().control_dt;
+    assert!((sums[0] * dt - x).abs() < 1e-3 * x.abs().max(1.0), "{} vs {x}", sums[0] * dt);
+}
+
+#[test]
+fn zero_torque_costs_no_energy() {
+    for (name, idx, full) in
+        [("hopper-3obj", 2, 5.0), ("halfcheetah", 1, 5.0), ("walker2d", 1, 5.0), ("swimmer", 1, 0.3)]
+    {
+        let mut e = env(name);
+        e.reset(4);
+        for _ in 0..50 {
+            let s = e.step(&vec![0.0; e.spec().act_dim]).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(s.rewards[idx], full, "{name}");
+            if s.terminated {
+                break;
+            }
+        }
+        // Full torque costs energy.
+        let s = e.step(&vec![1.0; e.spec().act_dim]).unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.rewards[idx] < full, "{name}");
+    }
+    // Hopper-v2 has no energy objective, but its control cost is in both objectives.
+    let mut e = env("hopper");
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    let z = e.step(&[0.0; 3]).unwrap_or_else(|e| panic!("{e}"));
+    e.reset(0);
+    let f = e.step(&[1.0; 3]).unwrap_or_else(|e| panic!("{e}"));
+    assert!(f.rewards[1] != z.rewards[1]);
+}
+
+#[test]
+fn a_fallen_hopper_terminates_and_a_jump_raises_the_height_objective() {
+    // Pushing the foot backwards tips the hopper over.
+    let (n, _, _, _) = gait("hopper", 500, |_| vec![0.0, 0.0, -1.0]);
+    assert!(n < 100, "hopper did not fall ({n} steps)");
+    let mut e = env("hopper");
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    let mut ended = false;
+    for _ in 0..100 {
+        let s = e.step(&[0.0, 0.0, -1.0]).unwrap_or_else(|e| panic!("{e}"));
+        if s.terminated {
+            let q = e.qpos();
+            assert!(q[1] <= 0.4 || q[2..6].iter().any(|a| a.abs() >= std::f32::consts::FRAC_PI_2), "{q:?}");
+            ended = true;
+            break;
+        }
+    }
+    assert!(ended);
+    // Kicking the foot down lifts the torso above its rest height: the height objective exceeds the bonus.
+    let (_, _, _, max_z) = gait("hopper", 9, |_| vec![0.0, 0.0, -1.0]);
+    assert!(max_z > 1.3, "max torso height {max_z}");
+    let mut e = env("hopper-3obj");
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    let best =
+        (0..9).map(|_| e.step(&[0.0, 0.0, -1.0]).map(|s| s.rewards[1]).unwrap_or(f32::MIN)).fold(f32::MIN, f32::max);
+    assert!(best > 1.0, "height objective {best}");
+    // Walker2d falls too, and its termination fires.
+    let (n, _, _, _) = gait("walker2d", 500, |_| vec![0.0; 6]);
+    assert!(n < 500);
+}
+
+#[test]
+fn truncation_at_the_horizon() {
+    let mut e = env("swimmer");
+    e.reset(0);
+    for t in 1..=500 {
+        let s = e.step(&[0.0, 0.0]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(s.truncated, t == 500);
+        assert!(!s.terminated);
+    }
+}
+
+/// Reference rollouts from MuJoCo 4.0.1 on the PGMORL models (hopper.xml, walker2d.xml converted from
+/// global to local coordinates; half_cheetah.xml = Gymnasium's), deterministic reset, same open-loop
+/// controls. Gaits away from unstable equilibria agree closely; passive falls (unstable) do not and are
+/// not compared.
+#[test]
+fn agrees_with_mujoco_on_scripted_rollouts() {
+    let close = |got: f32, want: f32, tol: f32, what: &str| {
+        assert!((got - want).abs() <= tol, "{what}: rapier {got}, MuJoCo {want}");
+    };
+    // Hopper kicking its foot down (ctrl −4): MuJoCo terminates after 9 steps at
+    // qpos [-0.152, 1.395, -0.170, 0.052, 0.187, -1.648].
+    let mut e = env("hopper");
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    let mut n = 0;
+    while n < 50 {
+        n += 1;
+        if e.step(&[0.0, 0.0, -1.0]).unwrap_or_else(|e| panic!("{e}")).terminated {
+            break;
+        }
+    }
+    assert!((8..=10).contains(&n), "hopper kick ended after {n} steps (MuJoCo: 9)");
+    for (k, want) in [-0.152f32, 1.395, -0.170, 0.052, 0.187, -1.648].into_iter().enumerate() {
+        close(e.qpos()[k], want, 0.05, &format!("hopper kick qpos[{k}]"));
+    }
+    // Walker2d alternating gait for 200 steps: MuJoCo survives and ends at x = 0.728.
+    let (n, _, x, _) = gait("walker2d", 200, |t| {
+        let s = (t as f32 * 0.5).sin();
+        vec![0.6 * s, s.max(0.0), -0.5 * s, -0.6 * s, (-s).max(0.0), 0.5 * s]
+    });
+    assert_eq!(n, 200);
+    close(x, 0.728, 0.1, "walker2d gait x");
+    // HalfCheetah, u_k = sin(0.5 t + k) for 100 steps (no termination in Gymnasium; PGMORL's 50° rule is
+    // bypassed by reading the state from a fresh env stepped without stopping): MuJoCo flips onto its
+    // back, pitch −2.981, z −0.577.
+    let mut e = env("halfcheetah");
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    for t in 0..100 {
+        let a: Vec<f32> = (0..6).map(|k| (t as f32 * 0.5 + k as f32).sin()).collect();
+        e.step(&a).unwrap_or_else(|e| panic!("{e}"));
+    }
+    close(e.qpos()[2], -2.981, 0.1, "halfcheetah pitch");
+    close(e.qpos()[1], -0.577, 0.05, "halfcheetah z");
+}

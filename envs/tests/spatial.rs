@@ -1,0 +1,160 @@
+//! Public-API tests of the 3D robots (Ant, Humanoid): dimensions, determinism, action handling,
+//! termination and the objectives' offsets. The long random/bang-bang runs, pushes and body-level
+//! checks need the rapier bodies and live in `src/spatial/sanity.rs`.
+
+use pgmorl_envs::{EnvError, MoEnv, make};
+
+/// A tiny xorshift generator so the tests need no dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+    }
+}
+
+fn env(name: &str) -> Box<dyn MoEnv> {
+    match make(name) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Bits of every observation, reward and flag of a rollout of `steps` seeded random actions.
+fn rollout(env: &mut dyn MoEnv, seed: u64, steps: usize) -> Vec<u32> {
+    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut trace: Vec<u32> = env.reset(seed).iter().map(|x| x.to_bits()).collect();
+    for _ in 0..steps {
+        let a: Vec<f32> = (0..env.spec().act_dim).map(|_| rng.next()).collect();
+        let s = match env.step(&a) {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        };
+        trace.extend(s.obs.iter().chain(&s.rewards).map(|x| x.to_bits()));
+        trace.push(u32::from(s.terminated) | u32::from(s.truncated) << 1);
+        if s.terminated || s.truncated {
+            trace.extend(env.reset(seed + 1).iter().map(|x| x.to_bits()));
+        }
+    }
+    trace
+}
+
+#[test]
+fn dimensions_match_the_paper() {
+    let ant = env("ant");
+    let s = ant.spec();
+    assert_eq!((s.obs_dim, s.act_dim, s.num_objectives, s.horizon), (27, 8, 2, 500));
+    assert_eq!(s.objective_names, ["x_speed", "y_speed"]);
+    assert!((s.control_dt - 0.05).abs() < 1e-6);
+    let h = env("humanoid");
+    let s = h.spec();
+    assert_eq!((s.obs_dim, s.act_dim, s.num_objectives, s.horizon), (376, 17, 2, 1000));
+    assert_eq!(s.objective_names, ["speed", "energy"]);
+    assert!((s.control_dt - 0.015).abs() < 1e-6);
+    for mut e in [ant, h] {
+        let n = e.spec().obs_dim;
+        assert_eq!(e.reset(0).len(), n);
+        let step = e.step(&vec![0.0; e.spec().act_dim]);
+        assert!(step.is_ok_and(|st| st.obs.len() == n && st.rewards.len() == 2));
+    }
+}
+
+#[test]
+fn same_seed_and_actions_give_bit_identical_trajectories() {
+    for (name, steps) in [("ant", 300), ("humanoid", 150)] {
+        let a = rollout(env(name).as_mut(), 5, steps);
+        let b = rollout(env(name).as_mut(), 5, steps);
+        assert_eq!(a, b, "{name}: two fresh environments");
+        // And again on an environment that has already run (reset must rebuild the whole state).
+        let mut reused = env(name);
+        let _ = rollout(reused.as_mut(), 9, 50);
+        assert_eq!(rollout(reused.as_mut(), 5, steps), a, "{name}: reused environment");
+    }
+}
+
+#[test]
+fn humanoid_reset_noise_comes_from_the_seed_and_ant_reset_is_deterministic() {
+    let mut h = env("humanoid");
+    let (o1, o2, o1b) = (h.reset(1), h.reset(2), h.reset(1));
+    assert_eq!(o1, o1b);
+    assert_ne!(o1, o2);
+    // PGMORL's Ant resets to the same state whatever the seed.
+    let mut ant = env("ant");
+    assert_eq!(ant.reset(1), ant.reset(2));
+}
+
+#[test]
+fn actions_are_checked_and_clipped() {
+    for name in ["ant", "humanoid"] {
+        let mut e = env(name);
+        let n = e.spec().act_dim;
+        e.reset(0);
+        assert!(matches!(e.step(&vec![0.0; n + 1]), Err(EnvError::ActionDim { .. })));
+        let mut bad = vec![0.0; n];
+        bad[2] = f32::NAN;
+        assert!(matches!(e.step(&bad), Err(EnvError::NonFiniteAction { index: 2, .. })));
+        // An action beyond the bounds acts exactly as the bound.
+        let run = |scale: f32| {
+            let mut e = env(name);
+            e.reset(0);
+            let a: Vec<f32> = (0..n).map(|i| if i % 2 == 0 { scale } else { -scale }).collect();
+            (0..5).map(|_| e.step(&a).map(|s| s.obs)).collect::<Result<Vec<_>, _>>()
+        };
+        assert_eq!(run(1.0), run(7.5), "{name}");
+    }
+}
+
+#[test]
+fn ant_truncates_at_its_horizon_and_stands_still_without_torque() {
+    let mut ant = env("ant");
+    ant.reset(0);
+    let zero = [0.0; 8];
+    let mut late = [0.0f32; 2];
+    for t in 1..=500 {
+        let s = match ant.step(&zero) {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        };
+        assert!(!s.terminated);
+        assert_eq!(s.truncated, t == 500, "step {t}");
+        if t > 100 {
+            late[0] += s.rewards[0] / 400.0;
+            late[1] += s.rewards[1] / 400.0;
+        }
+    }
+    // Standing still: speed 0, no control cost, alive bonus 1.
+    assert!((late[0] - 1.0).abs() < 0.02 && (late[1] - 1.0).abs() < 0.02, "{late:?}");
+}
+
+#[test]
+fn humanoid_without_torque_has_no_energy_cost_and_falls() {
+    let mut h = env("humanoid");
+    h.reset(0);
+    let mut ended = None;
+    for t in 1..=300 {
+        let s = match h.step(&[0.0; 17]) {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        };
+        assert_eq!(s.rewards[1], 6.0, "energy objective = 3 + 3 − 4·Σctrl² with ctrl = 0");
+        if s.terminated {
+            ended = Some((t, s.obs[0]));
+            break;
+        }
+    }
+    // The passive humanoid collapses; the episode ends once the torso is below 1 m.
+    let Some((t, z)) = ended else { panic!("no termination in 300 steps") };
+    assert!(z < 1.0 && t > 5, "terminated at step {t} with torso height {z}");
+    // Full actuation costs energy: 6 − 4·17 = −62 at |ctrl| = 1.
+    h.reset(0);
+    let s = h.step(&[1.0; 17]);
+    assert!(s.is_ok_and(|s| (s.rewards[1] + 62.0).abs() < 1e-3));
+}
+
+#[test]
+fn unknown_names_are_rejected() {
+    assert!(matches!(make("ant-3d"), Err(EnvError::UnknownEnv { .. })));
+}

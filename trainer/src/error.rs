@@ -1,0 +1,105 @@
+//! Typed errors of the trainer.
+
+use std::path::PathBuf;
+
+/// A configuration value out of its valid range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid configuration: {field} = {value}: {reason}")]
+pub struct ConfigError {
+    /// The field's name, as in the TOML file.
+    pub field: &'static str,
+    /// The offending value, printed.
+    pub value: String,
+    /// What a valid value looks like.
+    pub reason: &'static str,
+}
+
+/// Errors of training, saving, loading and exporting.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrainerError {
+    /// A hyperparameter is out of range.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A configuration file does not parse; the TOML parser's message names the line.
+    #[error("configuration file: {reason}")]
+    ConfigFile {
+        /// The parser's message.
+        reason: String,
+    },
+    /// The weight vector is unusable; the message says why.
+    #[error("invalid weight {weight}: {reason}")]
+    Weight {
+        /// The weight as given.
+        weight: String,
+        /// Why it is rejected.
+        reason: &'static str,
+    },
+    /// Policy and environment (or weight) disagree on a dimension.
+    #[error("{what}: policy has {policy}, environment has {env}")]
+    Mismatch {
+        /// Which dimension.
+        what: &'static str,
+        /// The policy's value.
+        policy: usize,
+        /// The environment's value.
+        env: usize,
+    },
+    /// The environment failed.
+    #[error("environment: {0}")]
+    Env(#[from] pgmorl_envs::EnvError),
+    /// The runtime MLP rejected the policy's record (a bug or a non-finite observation).
+    #[error("runtime MLP: {0:?}")]
+    Runtime(pgmorl_runtime::Error),
+    /// The family file could not be encoded.
+    #[error("family file: {0}")]
+    Encode(#[from] pgmorl_format::EncodeError),
+    /// The family file could not be parsed.
+    #[error("family file {path}: {error:?}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// The decoder's reason.
+        error: pgmorl_format::FormatError,
+    },
+    /// A libtorch operation failed.
+    #[error("libtorch: {0}")]
+    Tch(#[from] tch::TchError),
+    /// Reading or writing a file failed.
+    #[error("{path}: {error}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        error: std::io::Error,
+    },
+    /// A saved policy is malformed; the message names the part.
+    #[error("saved policy {path}: {reason}")]
+    BadSave {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Training diverged (a non-finite loss or parameter).
+    #[error("training diverged at iteration {iteration}: {what} is not finite")]
+    Diverged {
+        /// Global iteration index.
+        iteration: u64,
+        /// What became non-finite.
+        what: &'static str,
+    },
+}
+
+impl From<pgmorl_runtime::Error> for TrainerError {
+    fn from(e: pgmorl_runtime::Error) -> Self {
+        Self::Runtime(e)
+    }
+}
+
+impl TrainerError {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
+        Self::Io { path: path.into(), error }
+    }
+}

@@ -1,0 +1,209 @@
+//! `pgmorl`: the trainer's command line.
+//!
+//! * `pgmorl mopg --env hopper --weight 0.5,0.5 --iterations N --seed S --out DIR [--export FILE]`
+//!   trains one policy with MOPG, saves it into DIR and optionally exports a one-anchor family file;
+//! * `pgmorl eval FILE --env NAME --episodes K` runs a family file through the runtime in the
+//!   environment and prints the objectives achieved next to the ones the file predicts.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use pgmorl_envs::{EnvError, MoEnv};
+use pgmorl_format::{AlignedBytes, FamilyFile};
+use pgmorl_trainer::mopg::{self, MopgConfig};
+use pgmorl_trainer::policy::MAX_WIDTH;
+use pgmorl_trainer::testing::PointMass;
+use pgmorl_trainer::{Policy, Weight, export};
+
+#[derive(Parser)]
+#[command(name = "pgmorl", version, about = "PGMORL: prediction-guided multi-objective RL for robots")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train one policy for one weight with MOPG (multi-objective PPO).
+    Mopg {
+        /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
+        #[arg(long)]
+        env: String,
+        /// Weight ω, comma-separated, one component per objective (normalised to sum 1).
+        #[arg(long)]
+        weight: String,
+        /// PPO iterations (each `num_steps × num_envs` env steps).
+        #[arg(long)]
+        iterations: usize,
+        /// Seed of every random choice.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Directory to save the policy (and report.json) into.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the policy as a one-anchor family file here.
+        #[arg(long)]
+        export: Option<PathBuf>,
+        /// TOML file of MOPG hyperparameters (any subset of the fields of `MopgConfig`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Continue training the policy saved in this directory instead of a new one.
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Override `num_steps` (steps per environment per iteration).
+        #[arg(long)]
+        num_steps: Option<usize>,
+        /// Override `num_envs`.
+        #[arg(long)]
+        num_envs: Option<usize>,
+        /// Override `eval_episodes`.
+        #[arg(long)]
+        eval_episodes: Option<usize>,
+    },
+    /// Run a family file through the runtime in an environment.
+    Eval {
+        /// The family file.
+        file: PathBuf,
+        /// Environment name.
+        #[arg(long)]
+        env: String,
+        /// Episodes to average over.
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        /// Preference ω that selects the policy on the front (default: equal weights).
+        #[arg(long)]
+        weight: Option<String>,
+        /// Seed of the episodes' initial states (the training seed repeats the trainer's evaluation).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+fn make_env(name: &str) -> Result<Box<dyn MoEnv>, EnvError> {
+    if name == "point-mass" { PointMass::boxed() } else { pgmorl_envs::make(name) }
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Mopg {
+            env,
+            weight,
+            iterations,
+            seed,
+            out,
+            export,
+            config,
+            resume,
+            num_steps,
+            num_envs,
+            eval_episodes,
+        } => {
+            let mut cfg = match &config {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .with_context(|| format!("reading --config {}", path.display()))?;
+                    MopgConfig::from_toml(&text).with_context(|| format!("in --config {}", path.display()))?
+                }
+                None => MopgConfig::default(),
+            };
+            cfg.num_steps = num_steps.unwrap_or(cfg.num_steps);
+            cfg.num_envs = num_envs.unwrap_or(cfg.num_envs);
+            cfg.eval_episodes = eval_episodes.unwrap_or(cfg.eval_episodes);
+            cfg.validate().context("after the command-line overrides")?;
+            let probe = make_env(&env).with_context(|| format!("--env {env}"))?;
+            let spec = probe.spec().clone();
+            let weight = Weight::parse(&weight).with_context(|| format!("--weight {weight}"))?;
+            if weight.len() != spec.num_objectives {
+                bail!(
+                    "--weight has {} components, but {} has {} objectives ({})",
+                    weight.len(),
+                    env,
+                    spec.num_objectives,
+                    spec.objective_names.join(", ")
+                );
+            }
+            let mut policy = match &resume {
+                Some(dir) => Policy::load(dir).with_context(|| format!("--resume {}", dir.display()))?,
+                None => cfg.new_policy(&spec, seed)?,
+            };
+            let bar = ProgressBar::new(iterations as u64);
+            bar.set_style(
+                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] iter {pos}/{len} {msg}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+            );
+            let names = spec.objective_names;
+            let maker = || make_env(&env);
+            let report = mopg::run_with_progress(&mut policy, &weight, iterations, &cfg, seed, &maker, &mut |s, _| {
+                let objs = match &s.episode_objectives {
+                    Some(f) => names.iter().zip(f).map(|(n, v)| format!("{n} {v:.1}")).collect::<Vec<_>>().join(", "),
+                    None => "no episode ended".into(),
+                };
+                bar.set_message(format!("| episodes: {objs} | {:.0} env steps/s", s.steps_per_second));
+                bar.inc(1);
+            })?;
+            bar.finish();
+            policy.save(&out).with_context(|| format!("saving the policy into --out {}", out.display()))?;
+            let report_path = out.join("report.json");
+            std::fs::write(&report_path, serde_json::to_string_pretty(&report)?)
+                .with_context(|| format!("writing {}", report_path.display()))?;
+            println!("objective      before      after");
+            for (k, n) in names.iter().enumerate() {
+                println!("{n:<12} {:>9.2} {:>10.2}", report.objectives_before[k], report.objectives_after[k]);
+            }
+            println!("policy saved to {}", out.display());
+            if let Some(path) = export {
+                export::write_family_file(&path, &policy, &env, names, &report.objectives_after, &weight)
+                    .with_context(|| format!("--export {}", path.display()))?;
+                println!("family file written to {}", path.display());
+            }
+        }
+        Command::Eval { file, env, episodes, weight, seed } => {
+            let bytes = AlignedBytes::read(&file).with_context(|| format!("reading {}", file.display()))?;
+            let parsed = FamilyFile::parse(bytes.as_bytes())
+                .map_err(|e| anyhow::anyhow!("{}: not a valid family file: {e:?}", file.display()))?;
+            let mut rt = pgmorl_runtime::Runtime::<MAX_WIDTH>::streamed(parsed)
+                .map_err(|e| anyhow::anyhow!("{}: the runtime rejects it: {e:?}", file.display()))?;
+            let mut envi = make_env(&env).with_context(|| format!("--env {env}"))?;
+            let spec = envi.spec().clone();
+            let m = rt.file().num_objectives();
+            if m != spec.num_objectives
+                || rt.file().architecture().input() != spec.obs_dim
+                || rt.file().architecture().output() != spec.act_dim
+            {
+                bail!(
+                    "{} does not fit --env {env} (objectives, observation or action dimension differ)",
+                    file.display()
+                );
+            }
+            if let Some(w) = &weight {
+                let w = Weight::parse(w).with_context(|| format!("--weight {w}"))?;
+                rt.set_preference(w.as_slice()).map_err(|e| anyhow::anyhow!("--weight: {e:?}"))?;
+            }
+            let predicted: Vec<f32> = rt.selection().objectives.to_vec();
+            let mut achieved = vec![0.0f64; m];
+            let mut action = vec![0.0; spec.act_dim];
+            for ep in 0..episodes.max(1) {
+                let mut obs = envi.reset(mopg::eval_seed(seed, ep));
+                for _ in 0..spec.horizon {
+                    rt.act(&obs, &mut action).map_err(|e| anyhow::anyhow!("runtime act: {e:?}"))?;
+                    let step = envi.step(&action)?;
+                    for (a, r) in achieved.iter_mut().zip(&step.rewards) {
+                        *a += f64::from(*r);
+                    }
+                    obs = step.obs;
+                    if step.terminated || step.truncated {
+                        break;
+                    }
+                }
+            }
+            println!("objective    predicted   achieved (mean of {} episodes)", episodes.max(1));
+            for (k, n) in spec.objective_names.iter().enumerate() {
+                println!("{n:<12} {:>9.2} {:>10.2}", predicted[k], achieved[k] / episodes.max(1) as f64);
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,739 @@
+//! MOPG (Xu et al. 2020, §3.2 and Algorithm 2): PPO with a vector value function. One task — a
+//! policy and a weight ω — runs PPO iterations on the scalarised advantage A_ω = ωᵀ(R⊙σ) − ωᵀ(V⊙σ)
+//! while the critic keeps learning every objective's value, so a child task with another weight
+//! starts from a critic that is still right.
+//!
+//! Rollouts evaluate the policy mean with `pgmorl_runtime::mlp::act` on the policy's record (the
+//! deployed code); tch only computes values, log-probabilities and gradients in batches.
+
+use std::time::Instant;
+
+use pgmorl_envs::{BatchEnv, MoEnv};
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+use crate::normalise::{ReturnScaler, normalise_obs};
+use crate::policy::{OBS_CLIP, Scratch};
+use crate::rng::mix;
+use crate::{ConfigError, EnvMaker, Policy, Rng, TrainerError, Weight};
+
+/// MOPG / PPO hyperparameters; the defaults are the reference code's (reference §3.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MopgConfig {
+    /// Steps per environment per iteration (2048).
+    pub num_steps: usize,
+    /// Environments stepped together (4; Humanoid 8).
+    pub num_envs: usize,
+    /// Discount γ (0.995; Humanoid 0.99).
+    pub gamma: f64,
+    /// GAE λ (0.95).
+    pub gae_lambda: f64,
+    /// PPO ratio clip, also used for the clipped value loss (0.2).
+    pub clip: f64,
+    /// Weight of the value loss (0.5).
+    pub value_loss_coef: f64,
+    /// Weight of the entropy bonus (0).
+    pub entropy_coef: f64,
+    /// Global gradient-norm clip (0.5).
+    pub max_grad_norm: f64,
+    /// Adam learning rate (3e-4).
+    pub lr: f64,
+    /// Adam ε (1e-5).
+    pub adam_eps: f64,
+    /// Linear learning-rate decay to 0 (on).
+    pub lr_decay: bool,
+    /// Iterations the decay spans, indexed by the policy's global iteration (the reference's
+    /// `total_num_updates`); absent: the decay spans this run's iterations.
+    pub total_iterations: Option<u64>,
+    /// PPO epochs per iteration (10).
+    pub epochs: usize,
+    /// Minibatches per epoch (32); the last partial one is dropped.
+    pub minibatches: usize,
+    /// Clip of normalised rewards (10).
+    pub reward_clip: f64,
+    /// Deterministic episodes per objective evaluation F(π) (1; Humanoid 6).
+    pub eval_episodes: usize,
+    /// Actor hidden widths for new policies (64, 64).
+    pub actor_hidden: Vec<usize>,
+    /// Critic hidden widths for new policies (64, 64).
+    pub critic_hidden: Vec<usize>,
+}
+
+impl Default for MopgConfig {
+    fn default() -> Self {
+        Self {
+            num_steps: 2048,
+            num_envs: 4,
+            gamma: 0.995,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            value_loss_coef: 0.5,
+            entropy_coef: 0.0,
+            max_grad_norm: 0.5,
+            lr: 3e-4,
+            adam_eps: 1e-5,
+            lr_decay: true,
+            total_iterations: None,
+            epochs: 10,
+            minibatches: 32,
+            reward_clip: 10.0,
+            eval_episodes: 1,
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+        }
+    }
+}
+
+impl MopgConfig {
+    /// Parses a TOML document (every field optional; unknown fields are errors) and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, TrainerError> {
+        let config: Self = toml::from_str(text).map_err(|e| TrainerError::ConfigFile { reason: e.to_string() })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks every value once, so training never meets a bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn check(
+            ok: bool,
+            field: &'static str,
+            value: impl std::fmt::Display,
+            reason: &'static str,
+        ) -> Result<(), ConfigError> {
+            if ok { Ok(()) } else { Err(ConfigError { field, value: value.to_string(), reason }) }
+        }
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        check(self.num_steps >= 1, "num_steps", self.num_steps, "at least 1")?;
+        check((1..=256).contains(&self.num_envs), "num_envs", self.num_envs, "1 to 256")?;
+        check(self.gamma > 0.0 && self.gamma <= 1.0, "gamma", self.gamma, "in (0, 1]")?;
+        check((0.0..=1.0).contains(&self.gae_lambda), "gae_lambda", self.gae_lambda, "in [0, 1]")?;
+        check(pos(self.clip) && self.clip < 1.0, "clip", self.clip, "in (0, 1)")?;
+        check(
+            self.value_loss_coef.is_finite() && self.value_loss_coef >= 0.0,
+            "value_loss_coef",
+            self.value_loss_coef,
+            "finite and ≥ 0",
+        )?;
+        check(self.entropy_coef.is_finite(), "entropy_coef", self.entropy_coef, "finite")?;
+        check(pos(self.max_grad_norm), "max_grad_norm", self.max_grad_norm, "finite and > 0")?;
+        check(pos(self.lr), "lr", self.lr, "finite and > 0")?;
+        check(pos(self.adam_eps), "adam_eps", self.adam_eps, "finite and > 0")?;
+        check(self.total_iterations != Some(0), "total_iterations", 0, "at least 1 when given")?;
+        check(self.epochs >= 1, "epochs", self.epochs, "at least 1")?;
+        let batch = self.num_steps * self.num_envs;
+        check(
+            self.minibatches >= 1 && self.minibatches <= batch,
+            "minibatches",
+            self.minibatches,
+            "1 to num_steps × num_envs (each minibatch needs a sample)",
+        )?;
+        check(pos(self.reward_clip), "reward_clip", self.reward_clip, "finite and > 0")?;
+        check(self.eval_episodes >= 1, "eval_episodes", self.eval_episodes, "at least 1")?;
+        let widths_ok = |h: &[usize]| {
+            h.len() < pgmorl_format::layout::MAX_LAYERS
+                && h.iter().all(|&w| (1..=crate::policy::MAX_WIDTH).contains(&w))
+        };
+        check(
+            widths_ok(&self.actor_hidden),
+            "actor_hidden",
+            format!("{:?}", self.actor_hidden),
+            "up to 7 layers of 1 to 512",
+        )?;
+        check(
+            widths_ok(&self.critic_hidden),
+            "critic_hidden",
+            format!("{:?}", self.critic_hidden),
+            "up to 7 layers of 1 to 512",
+        )?;
+        Ok(())
+    }
+
+    /// A new policy for an environment with this configuration's network sizes.
+    pub fn new_policy(&self, spec: &pgmorl_envs::EnvSpec, seed: u64) -> Result<Policy, TrainerError> {
+        Policy::new(spec.obs_dim, spec.act_dim, spec.num_objectives, &self.actor_hidden, &self.critic_hidden, seed)
+    }
+}
+
+/// A task (π, ω) of the paper: a policy to improve for a weight.
+#[derive(Debug, Clone)]
+pub struct Task {
+    /// The policy; it carries its optimiser and normaliser state along.
+    pub policy: Policy,
+    /// The weight ω of the scalarisation ωᵀF.
+    pub weight: Weight,
+}
+
+impl Task {
+    /// Runs [`run`] on this task.
+    pub fn run(
+        &mut self,
+        iterations: usize,
+        config: &MopgConfig,
+        seed: u64,
+        make_env: &EnvMaker,
+    ) -> Result<Report, TrainerError> {
+        run(&mut self.policy, &self.weight, iterations, config, seed, make_env)
+    }
+}
+
+/// What one PPO iteration did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IterationStats {
+    /// Global iteration index (the policy's count before this iteration).
+    pub iteration: u64,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Environment steps of the rollout.
+    pub env_steps: usize,
+    /// Seconds of sample collection.
+    pub rollout_seconds: f64,
+    /// Seconds of the PPO update (values, GAE and every epoch).
+    pub update_seconds: f64,
+    /// Env steps per second of the whole iteration (rollout + update).
+    pub steps_per_second: f64,
+    /// Mean raw objectives of the training episodes that ended during the rollout (stochastic
+    /// actions), if any ended.
+    pub episode_objectives: Option<Vec<f64>>,
+    /// Mean value loss over the minibatches.
+    pub value_loss: f64,
+    /// Mean clipped-surrogate loss over the minibatches.
+    pub action_loss: f64,
+    /// Mean gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// The outcome of [`run`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// The weight trained for.
+    pub weight: Vec<f32>,
+    /// F(π) before the first iteration.
+    pub objectives_before: Vec<f64>,
+    /// F(π) after the last iteration.
+    pub objectives_after: Vec<f64>,
+    /// One entry per iteration.
+    pub iterations: Vec<IterationStats>,
+}
+
+// Sub-streams of the user's seed.
+const STREAM_ENV: u64 = 1;
+const STREAM_ACTION: u64 = 2;
+const STREAM_MINIBATCH: u64 = 3;
+const STREAM_EVAL: u64 = 4;
+const STREAM_TORCH: u64 = 5;
+
+/// How rollouts compute the policy mean. Only the benchmark uses [`MeanBackend::Tch`], to measure
+/// what the runtime MLP saves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeanBackend {
+    /// `pgmorl_runtime::mlp::act` on the policy's record (the deployed code).
+    Runtime,
+    /// A single-observation tch forward per step.
+    Tch,
+}
+
+/// Improves `policy` for `weight` with `iterations` MOPG iterations and reports F before and after.
+///
+/// Every random choice comes from `seed` and the policy's global iteration index, so the same seed
+/// and the same starting policy give the same trained policy.
+pub fn run(
+    policy: &mut Policy,
+    weight: &Weight,
+    iterations: usize,
+    config: &MopgConfig,
+    seed: u64,
+    make_env: &EnvMaker,
+) -> Result<Report, TrainerError> {
+    run_with_progress(policy, weight, iterations, config, seed, make_env, &mut |_, _| {})
+}
+
+/// [`run`], calling `progress(stats, i)` after the `i`-th iteration of this run.
+pub fn run_with_progress(
+    policy: &mut Policy,
+    weight: &Weight,
+    iterations: usize,
+    config: &MopgConfig,
+    seed: u64,
+    make_env: &EnvMaker,
+    progress: &mut dyn FnMut(&IterationStats, usize),
+) -> Result<Report, TrainerError> {
+    config.validate()?;
+    // One intra-op thread: determinism, and parallelism comes from running tasks side by side.
+    tch::set_num_threads(1);
+    let envs = (0..config.num_envs).map(|_| make_env()).collect::<Result<Vec<_>, _>>()?;
+    check_dims(policy, weight, envs[0].spec())?;
+    // F before, with the normaliser as handed in (the rollout's first observations update it).
+    let objectives_before = evaluate(policy, make_env, config.eval_episodes, seed)?;
+    if iterations == 0 {
+        policy.meta_mut().objectives = Some(objectives_before.clone());
+        let objectives_after = objectives_before.clone();
+        return Ok(Report {
+            weight: weight.as_slice().to_vec(),
+            objectives_before,
+            objectives_after,
+            iterations: vec![],
+        });
+    }
+    let mut sampler = Sampler::new(policy, envs, config, mix(seed, STREAM_ENV, policy.meta().iteration))?;
+    let start = policy.meta().iteration;
+    let mut stats = Vec::with_capacity(iterations);
+    for i in 0..iterations {
+        let j = policy.meta().iteration;
+        let lr = if !config.lr_decay {
+            config.lr
+        } else if let Some(total) = config.total_iterations {
+            config.lr * (1.0 - (j as f64 / total as f64).min(1.0))
+        } else {
+            config.lr * (1.0 - (j - start) as f64 / iterations as f64)
+        };
+        // Nothing here draws from torch's generator (every draw is the trainer's own `Rng`); seeding
+        // it per iteration as the reference does keeps any future torch draw reproducible too.
+        tch::manual_seed(mix(seed, STREAM_TORCH, j) as i64);
+        let t0 = Instant::now();
+        let mut rng = Rng::derive(seed, STREAM_ACTION, j);
+        let (batch, episode_objectives) = sampler.collect(policy, &mut rng, MeanBackend::Runtime)?;
+        let rollout_seconds = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let mut rng = Rng::derive(seed, STREAM_MINIBATCH, j);
+        let losses = update(policy, weight, &batch, config, lr, &mut rng, j)?;
+        let update_seconds = t1.elapsed().as_secs_f64();
+        policy.meta_mut().iteration += 1;
+        let env_steps = config.num_steps * config.num_envs;
+        let s = IterationStats {
+            iteration: j,
+            lr,
+            env_steps,
+            rollout_seconds,
+            update_seconds,
+            steps_per_second: env_steps as f64 / (rollout_seconds + update_seconds).max(1e-9),
+            episode_objectives,
+            value_loss: losses.value_loss,
+            action_loss: losses.action_loss,
+            grad_norm: losses.grad_norm,
+        };
+        progress(&s, i);
+        stats.push(s);
+    }
+    let objectives_after = evaluate(policy, make_env, config.eval_episodes, seed)?;
+    policy.meta_mut().objectives = Some(objectives_after.clone());
+    Ok(Report { weight: weight.as_slice().to_vec(), objectives_before, objectives_after, iterations: stats })
+}
+
+/// Runs every task for `iterations` iterations side by side, one thread each (tch at one intra-op
+/// thread), task `i` with seed `seeds[i]`. The results equal running the tasks one after the other.
+pub fn run_parallel(
+    tasks: &mut [Task],
+    iterations: usize,
+    config: &MopgConfig,
+    seeds: &[u64],
+    make_env: &EnvMaker,
+) -> Vec<Result<Report, TrainerError>> {
+    if seeds.len() != tasks.len() {
+        let err = || TrainerError::Mismatch { what: "seeds for the tasks", policy: tasks.len(), env: seeds.len() };
+        return tasks.iter().map(|_| Err(err())).collect();
+    }
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = tasks
+            .iter_mut()
+            .zip(seeds)
+            .map(|(task, &seed)| scope.spawn(move || task.run(iterations, config, seed, make_env)))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|payload| std::panic::resume_unwind(payload))).collect()
+    })
+}
+
+fn check_dims(policy: &Policy, weight: &Weight, spec: &pgmorl_envs::EnvSpec) -> Result<(), TrainerError> {
+    let pairs = [
+        ("observation dimension", policy.obs_dim(), spec.obs_dim),
+        ("action dimension", policy.act_dim(), spec.act_dim),
+        ("number of objectives", policy.num_objectives(), spec.num_objectives),
+        ("weight components", weight.len(), spec.num_objectives),
+    ];
+    for (what, p, e) in pairs {
+        if p != e {
+            return Err(TrainerError::Mismatch { what, policy: p, env: e });
+        }
+    }
+    Ok(())
+}
+
+/// F(π): the mean over `episodes` deterministic episodes (action = mean, via the runtime MLP with
+/// the frozen observation normaliser) of the undiscounted sum of raw rewards. Episode seeds come
+/// from `seed` alone, so F before and after a run are measured on the same episodes.
+pub fn evaluate(policy: &Policy, make_env: &EnvMaker, episodes: usize, seed: u64) -> Result<Vec<f64>, TrainerError> {
+    let mut env = make_env()?;
+    let spec = env.spec().clone();
+    let record = policy.record()?;
+    let shape = policy.shape(true);
+    let mut scratch = Scratch::new();
+    let mut action = vec![0.0; spec.act_dim];
+    let mut total = vec![0.0f64; spec.num_objectives];
+    for ep in 0..episodes.max(1) {
+        let mut obs = env.reset(eval_seed(seed, ep));
+        // The horizon bounds the loop even for an environment that never reports the end.
+        for _ in 0..spec.horizon.max(1) {
+            pgmorl_runtime::mlp::act(&shape, &record, &obs, &mut action, &mut scratch)?;
+            let step = env.step(&action)?;
+            for (t, r) in total.iter_mut().zip(&step.rewards) {
+                *t += f64::from(*r);
+            }
+            obs = step.obs;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+    }
+    Ok(total.into_iter().map(|t| t / episodes.max(1) as f64).collect())
+}
+
+/// The initial-state seed of evaluation episode `episode` for a run seeded with `seed`.
+pub fn eval_seed(seed: u64, episode: usize) -> u64 {
+    mix(seed, STREAM_EVAL, episode as u64)
+}
+
+/// One iteration's samples, flat, index `t · num_envs + e`.
+struct Batch {
+    steps: usize,
+    envs: usize,
+    /// Normalised observations, `(steps + 1) · envs` rows.
+    obs: Vec<f32>,
+    /// Sampled (unclipped) actions, `steps · envs` rows.
+    actions: Vec<f32>,
+    /// Normalised rewards, `steps · envs` rows of m.
+    rewards: Vec<f32>,
+    /// `masks[(t+1)·envs + e]` = 0 when the episode ended at step t.
+    masks: Vec<f32>,
+    /// `bad_masks[(t+1)·envs + e]` = 0 when it ended by truncation (time limit).
+    bad_masks: Vec<f32>,
+}
+
+/// The environments of a run and what persists across its iterations (the reference keeps its
+/// vectorised environments for a whole task).
+struct Sampler {
+    batch_env: BatchEnv,
+    obs: Vec<Vec<f32>>,
+    scaler: ReturnScaler,
+    episode_sums: Vec<Vec<f64>>,
+    num_steps: usize,
+    m: usize,
+}
+
+impl Sampler {
+    fn new(
+        policy: &mut Policy,
+        envs: Vec<Box<dyn MoEnv>>,
+        config: &MopgConfig,
+        seed: u64,
+    ) -> Result<Self, TrainerError> {
+        let n = envs.len();
+        let m = policy.num_objectives();
+        let mut batch_env = BatchEnv::from_envs(envs).ok_or(TrainerError::Mismatch {
+            what: "environments of one batch must share a spec",
+            policy: 1,
+            env: 0,
+        })?;
+        let obs = batch_env.reset(seed);
+        policy.meta_mut().obs_rms.update(&obs);
+        Ok(Self {
+            batch_env,
+            obs,
+            scaler: ReturnScaler::new(n, m, config.gamma, config.reward_clip),
+            episode_sums: vec![vec![0.0; m]; n],
+            num_steps: config.num_steps,
+            m,
+        })
+    }
+
+    /// Rolls out `num_steps` vector steps, updating the observation and return normalisers as it
+    /// goes. Returns the batch and the mean raw objectives of the episodes that ended.
+    fn collect(
+        &mut self,
+        policy: &mut Policy,
+        rng: &mut Rng,
+        backend: MeanBackend,
+    ) -> Result<(Batch, Option<Vec<f64>>), TrainerError> {
+        let (n, d, a, m, steps) = (self.obs.len(), policy.obs_dim(), policy.act_dim(), self.m, self.num_steps);
+        let mut record = policy.record()?;
+        let std = policy.std()?;
+        let mut b = Batch {
+            steps,
+            envs: n,
+            obs: Vec::with_capacity((steps + 1) * n * d),
+            actions: Vec::with_capacity(steps * n * a),
+            rewards: Vec::with_capacity(steps * n * m),
+            masks: vec![1.0; (steps + 1) * n],
+            bad_masks: vec![1.0; (steps + 1) * n],
+        };
+        let mut scratch = Scratch::new();
+        let mut x = vec![0.0; d];
+        let push_obs = |b: &mut Batch, record: &[f32], obs: &[Vec<f32>], x: &mut Vec<f32>| {
+            for o in obs {
+                normalise_obs(o, &record[..d], &record[d..2 * d], OBS_CLIP, x);
+                b.obs.extend_from_slice(x);
+            }
+        };
+        push_obs(&mut b, &record, &self.obs, &mut x);
+        let mut actions = vec![0.0; n * a];
+        let mut finished: Vec<Vec<f64>> = Vec::new();
+        for t in 0..steps {
+            {
+                let shape = policy.shape(false);
+                for (e, o) in self.obs.iter().enumerate() {
+                    let out = &mut actions[e * a..(e + 1) * a];
+                    match backend {
+                        MeanBackend::Runtime => pgmorl_runtime::mlp::act(&shape, &record, o, out, &mut scratch)?,
+                        MeanBackend::Tch => {
+                            let xs = &b.obs[(t * n + e) * d..(t * n + e + 1) * d];
+                            let mean = tch::no_grad(|| policy.mean_action(&Tensor::from_slice(xs).view([1, d as i64])));
+                            mean.f_copy_data(out, a)?;
+                        }
+                    }
+                    for (v, s) in out.iter_mut().zip(&std) {
+                        *v += s * rng.normal() as f32;
+                    }
+                }
+            }
+            b.actions.extend_from_slice(&actions);
+            let results = self.batch_env.step_autoreset(&actions)?;
+            let mut rewards: Vec<Vec<f32>> = Vec::with_capacity(n);
+            let mut done = vec![false; n];
+            for (e, r) in results.into_iter().enumerate() {
+                for (s, &v) in self.episode_sums[e].iter_mut().zip(&r.step.rewards) {
+                    *s += f64::from(v);
+                }
+                done[e] = r.step.terminated || r.step.truncated;
+                if done[e] {
+                    b.masks[(t + 1) * n + e] = 0.0;
+                    finished.push(std::mem::replace(&mut self.episode_sums[e], vec![0.0; m]));
+                }
+                if r.step.truncated {
+                    b.bad_masks[(t + 1) * n + e] = 0.0;
+                }
+                rewards.push(r.step.rewards);
+                self.obs[e] = r.reset_obs.unwrap_or(r.step.obs);
+            }
+            let meta = policy.meta_mut();
+            self.scaler.step(&mut meta.ret_rms, &mut rewards, &done);
+            for r in &rewards {
+                b.rewards.extend_from_slice(r);
+            }
+            meta.obs_rms.update(&self.obs);
+            // The record's statistics follow the normaliser; the parameters stay until the update.
+            record[..d].copy_from_slice(&meta.obs_rms.mean_f32());
+            record[d..2 * d].copy_from_slice(&meta.obs_rms.inv_std_f32());
+            push_obs(&mut b, &record, &self.obs, &mut x);
+        }
+        let mean = (!finished.is_empty())
+            .then(|| (0..m).map(|k| finished.iter().map(|f| f[k]).sum::<f64>() / finished.len() as f64).collect());
+        Ok((b, mean))
+    }
+}
+
+/// Means over the minibatches of one update.
+struct Losses {
+    value_loss: f64,
+    action_loss: f64,
+    grad_norm: f64,
+}
+
+/// Per-objective GAE with proper time limits (reference §3.2): at a truncation the accumulator is
+/// zeroed, so the return there equals V(s). `values` has `(steps + 1) · envs` rows of m.
+fn gae(b: &Batch, values: &[f32], m: usize, gamma: f64, lambda: f64) -> Vec<f32> {
+    let (n, steps) = (b.envs, b.steps);
+    let mut returns = vec![0.0f32; steps * n * m];
+    for e in 0..n {
+        for k in 0..m {
+            let mut acc = 0.0f64;
+            for t in (0..steps).rev() {
+                let (i, next) = (t * n + e, (t + 1) * n + e);
+                let mask = f64::from(b.masks[next]);
+                let v = f64::from(values[i * m + k]);
+                let delta = f64::from(b.rewards[i * m + k]) + gamma * f64::from(values[next * m + k]) * mask - v;
+                acc = delta + gamma * lambda * mask * acc;
+                acc *= f64::from(b.bad_masks[next]);
+                returns[i * m + k] = (acc + v) as f32;
+            }
+        }
+    }
+    returns
+}
+
+/// The PPO update on one batch.
+fn update(
+    policy: &mut Policy,
+    weight: &Weight,
+    b: &Batch,
+    config: &MopgConfig,
+    lr: f64,
+    rng: &mut Rng,
+    iteration: u64,
+) -> Result<Losses, TrainerError> {
+    let (d, a, m) = (policy.obs_dim() as i64, policy.act_dim() as i64, policy.num_objectives());
+    let total = b.steps * b.envs;
+    let all_obs = Tensor::from_slice(&b.obs).view([-1, d]);
+    let (values, old_logp) = tch::no_grad(|| {
+        let v = policy.values(&all_obs);
+        let obs = all_obs.narrow(0, 0, total as i64);
+        let lp = policy.log_prob(&obs, &Tensor::from_slice(&b.actions).view([-1, a]));
+        (v, lp)
+    });
+    let values_flat = Vec::<f32>::try_from(&values.flatten(0, -1))?;
+    let returns = gae(b, &values_flat, m, config.gamma, config.gae_lambda);
+    // A_ω = ωᵀ(R⊙σ) − ωᵀ(V⊙σ): back to raw scale per objective before scalarising (reference §0.2).
+    let sigma = policy.meta().ret_rms.std();
+    let w = weight.as_slice();
+    let mut adv: Vec<f64> = (0..total)
+        .map(|i| {
+            (0..m).map(|k| f64::from(w[k]) * sigma[k] * f64::from(returns[i * m + k] - values_flat[i * m + k])).sum()
+        })
+        .collect();
+    let mean = adv.iter().sum::<f64>() / total as f64;
+    let var = adv.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (total.max(2) - 1) as f64;
+    let std = var.sqrt();
+    adv.iter_mut().for_each(|x| *x = (*x - mean) / (std + 1e-5));
+    let adv_f32: Vec<f32> = adv.iter().map(|&x| x as f32).collect();
+
+    let obs_t = all_obs.narrow(0, 0, total as i64);
+    let act_t = Tensor::from_slice(&b.actions).view([-1, a]);
+    let ret_t = Tensor::from_slice(&returns).view([-1, m as i64]);
+    let v_old = values.narrow(0, 0, total as i64);
+    let adv_t = Tensor::from_slice(&adv_f32);
+    let mb = total / config.minibatches;
+    let clip = config.clip;
+    let mut perm: Vec<i64> = (0..total as i64).collect();
+    let (mut sum_v, mut sum_a, mut sum_g, mut count) = (0.0, 0.0, 0.0, 0usize);
+    for _ in 0..config.epochs {
+        rng.shuffle(&mut perm);
+        for chunk in perm.chunks_exact(mb) {
+            let idx = Tensor::from_slice(chunk);
+            let (o, act) = (obs_t.index_select(0, &idx), act_t.index_select(0, &idx));
+            let (ret, vo, ad, lpo) = (
+                ret_t.index_select(0, &idx),
+                v_old.index_select(0, &idx),
+                adv_t.index_select(0, &idx),
+                old_logp.index_select(0, &idx),
+            );
+            let ratio = (policy.log_prob(&o, &act) - lpo).exp();
+            let surr1 = &ratio * &ad;
+            let surr2 = ratio.clamp(1.0 - clip, 1.0 + clip) * &ad;
+            let action_loss = -surr1.minimum(&surr2).mean(Kind::Float);
+            let v = policy.values(&o);
+            let v_clipped = &vo + (&v - &vo).clamp(-clip, clip);
+            let value_loss = (&v - &ret).square().maximum(&(v_clipped - &ret).square()).mean(Kind::Float) * 0.5;
+            let loss = &value_loss * config.value_loss_coef + &action_loss - policy.entropy() * config.entropy_coef;
+            let (lv, la) = (value_loss.double_value(&[]), action_loss.double_value(&[]));
+            if !lv.is_finite() || !la.is_finite() {
+                return Err(TrainerError::Diverged { iteration, what: "loss" });
+            }
+            policy.zero_grad();
+            loss.backward();
+            let g = policy.clip_grad_norm(config.max_grad_norm);
+            if !g.is_finite() {
+                return Err(TrainerError::Diverged { iteration, what: "gradient norm" });
+            }
+            policy.adam_step(lr, config.adam_eps);
+            sum_v += lv;
+            sum_a += la;
+            sum_g += g;
+            count += 1;
+        }
+    }
+    policy.zero_grad();
+    let c = count.max(1) as f64;
+    Ok(Losses { value_loss: sum_v / c, action_loss: sum_a / c, grad_norm: sum_g / c })
+}
+
+/// Env steps per second of sample collection alone with either way of computing the mean (for the
+/// benchmark). Collects `config.num_steps × config.num_envs` steps from a fresh batch of
+/// environments; the policy's normalisers move as in training.
+pub fn rollout_speed(
+    policy: &mut Policy,
+    config: &MopgConfig,
+    make_env: &EnvMaker,
+    backend: MeanBackend,
+    seed: u64,
+) -> Result<f64, TrainerError> {
+    config.validate()?;
+    tch::set_num_threads(1);
+    let envs = (0..config.num_envs).map(|_| make_env()).collect::<Result<Vec<_>, _>>()?;
+    let mut sampler = Sampler::new(policy, envs, config, seed)?;
+    let mut rng = Rng::new(seed);
+    let t0 = Instant::now();
+    sampler.collect(policy, &mut rng, backend)?;
+    Ok((config.num_steps * config.num_envs) as f64 / t0.elapsed().as_secs_f64().max(1e-9))
+}
+
+/// The gradient of one PPO loss on a small batch from `make_env`, for tests: returns the global
+/// gradient norm before clipping (finite when everything is healthy).
+pub fn gradient_norm_of_one_update(
+    policy: &mut Policy,
+    weight: &Weight,
+    config: &MopgConfig,
+    make_env: &EnvMaker,
+    seed: u64,
+) -> Result<f64, TrainerError> {
+    config.validate()?;
+    let envs = (0..config.num_envs).map(|_| make_env()).collect::<Result<Vec<_>, _>>()?;
+    check_dims(policy, weight, envs[0].spec())?;
+    let mut sampler = Sampler::new(policy, envs, config, seed)?;
+    let mut rng = Rng::new(seed);
+    let (batch, _) = sampler.collect(policy, &mut rng, MeanBackend::Runtime)?;
+    let one_epoch = MopgConfig { epochs: 1, ..config.clone() };
+    let losses = update(policy, weight, &batch, &one_epoch, config.lr, &mut rng, 0)?;
+    Ok(losses.grad_norm)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_reference_table() {
+        let c = MopgConfig::default();
+        c.validate().unwrap();
+        assert_eq!((c.num_steps, c.num_envs, c.epochs, c.minibatches), (2048, 4, 10, 32));
+        assert_eq!(
+            (c.gamma, c.gae_lambda, c.clip, c.lr, c.adam_eps, c.max_grad_norm),
+            (0.995, 0.95, 0.2, 3e-4, 1e-5, 0.5)
+        );
+    }
+
+    #[test]
+    fn toml_overrides_and_bad_values_are_typed_errors() {
+        let c = MopgConfig::from_toml("num_steps = 128\nlr = 1e-3\n").unwrap();
+        assert_eq!((c.num_steps, c.lr, c.num_envs), (128, 1e-3, 4));
+        match MopgConfig::from_toml("gamma = 1.5") {
+            Err(TrainerError::Config(e)) => assert_eq!(e.field, "gamma"),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(MopgConfig::from_toml("num_stepz = 3"), Err(TrainerError::ConfigFile { .. })));
+        assert!(matches!(MopgConfig::from_toml("minibatches = 0"), Err(TrainerError::Config(_))));
+    }
+
+    #[test]
+    fn gae_zeroes_at_truncation_and_cuts_at_termination() {
+        // One env, 3 steps, m = 1; V = 1 everywhere, reward 1.
+        let mut b = Batch {
+            steps: 3,
+            envs: 1,
+            obs: vec![],
+            actions: vec![],
+            rewards: vec![1.0; 3],
+            masks: vec![1.0; 4],
+            bad_masks: vec![1.0; 4],
+        };
+        let values = vec![1.0f32; 4];
+        // Truncated after step 1: return at step 1 equals V(s_1).
+        b.masks[2] = 0.0;
+        b.bad_masks[2] = 0.0;
+        let r = gae(&b, &values, 1, 0.5, 1.0);
+        assert_eq!(r[1], 1.0);
+        // Terminated (not truncated) after step 1: return = reward only.
+        b.bad_masks[2] = 1.0;
+        let r = gae(&b, &values, 1, 0.5, 1.0);
+        assert_eq!(r[1], 1.0);
+        assert!((r[2] - 1.5).abs() < 1e-6); // 1 + 0.5·V(s_3)
+        assert!((r[0] - (1.0 + 0.5 * 1.0)).abs() < 1e-6); // δ_0 + γλ δ_1 with δ_1 = 0
+    }
+}

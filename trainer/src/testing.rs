@@ -1,0 +1,81 @@
+//! A cheap two-objective problem for tests and benchmarks: a point mass on a plane whose objective 0
+//! rewards +x velocity and objective 1 rewards +y velocity. The force is limited to the unit disc, so
+//! the objectives conflict (the Pareto front is a quarter circle): a policy must learn which way to
+//! push for its weight, which a random policy does not.
+
+use pgmorl_envs::{EnvError, EnvSpec, MoEnv, Step, check_action};
+
+use crate::Rng;
+
+/// The point-mass environment: observation (x, y, vx, vy), action (force x, force y) in `[-1, 1]`.
+#[derive(Debug, Clone)]
+pub struct PointMass {
+    spec: EnvSpec,
+    state: [f32; 4],
+    t: usize,
+}
+
+/// Velocity decay per step: the velocity follows the force with a lag of about 5 steps.
+const DAMPING: f32 = 0.8;
+
+impl PointMass {
+    /// A point mass with a 50-step horizon.
+    pub fn new() -> Self {
+        Self {
+            spec: EnvSpec {
+                name: "point-mass",
+                obs_dim: 4,
+                act_dim: 2,
+                num_objectives: 2,
+                objective_names: &["x-speed", "y-speed"],
+                horizon: 50,
+                control_dt: 0.1,
+            },
+            state: [0.0; 4],
+            t: 0,
+        }
+    }
+
+    /// A boxed environment, as [`crate::EnvMaker`] returns.
+    pub fn boxed() -> Result<Box<dyn MoEnv>, EnvError> {
+        Ok(Box::new(Self::new()))
+    }
+}
+
+impl Default for PointMass {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MoEnv for PointMass {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        let mut rng = Rng::new(seed);
+        self.state = std::array::from_fn(|_| (0.1 * rng.normal()) as f32);
+        self.t = 0;
+        self.state.to_vec()
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
+        let mut a = check_action(&self.spec, action)?;
+        // Force budget: the unit disc, so more +x force means less +y force.
+        let norm = (a[0] * a[0] + a[1] * a[1]).sqrt();
+        if norm > 1.0 {
+            a.iter_mut().for_each(|v| *v /= norm);
+        }
+        let [x, y, vx, vy] = self.state;
+        let (vx, vy) = (DAMPING * vx + (1.0 - DAMPING) * a[0], DAMPING * vy + (1.0 - DAMPING) * a[1]);
+        self.state = [x + vx * self.spec.control_dt, y + vy * self.spec.control_dt, vx, vy];
+        self.t += 1;
+        Ok(Step {
+            obs: self.state.to_vec(),
+            rewards: vec![vx, vy],
+            terminated: false,
+            truncated: self.t >= self.spec.horizon,
+        })
+    }
+}

@@ -134,18 +134,9 @@ impl MopgConfig {
             h.len() < pgmorl_format::layout::MAX_LAYERS
                 && h.iter().all(|&w| (1..=crate::policy::MAX_WIDTH).contains(&w))
         };
-        check(
-            widths_ok(&self.actor_hidden),
-            "actor_hidden",
-            format!("{:?}", self.actor_hidden),
-            "up to 7 layers of 1 to 512",
-        )?;
-        check(
-            widths_ok(&self.critic_hidden),
-            "critic_hidden",
-            format!("{:?}", self.critic_hidden),
-            "up to 7 layers of 1 to 512",
-        )?;
+        for (field, hidden) in [("actor_hidden", &self.actor_hidden), ("critic_hidden", &self.critic_hidden)] {
+            check(widths_ok(hidden), field, format!("{hidden:?}"), "up to 7 layers of 1 to 512")?;
+        }
         Ok(())
     }
 

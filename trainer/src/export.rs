@@ -36,8 +36,13 @@ pub fn family_file(
         obs_inv_std: record[d..2 * d].to_vec(),
         params: record[2 * d..].to_vec(),
     };
-    // FileSpec::new's defaults are the trainer's: observation clip 10, actions in [-1, 1], clipped.
-    let spec = FileSpec::new(env, objective_names, policy.architecture());
+    // The file carries the exact observation → action map the rollouts used (clip, action bounds).
+    let shape = policy.shape(true);
+    let mut spec = FileSpec::new(env, objective_names, policy.architecture());
+    spec.obs_clip = shape.obs_clip;
+    spec.action_low = shape.action_low.to_vec();
+    spec.action_high = shape.action_high.to_vec();
+    spec.action_clip = shape.action_clip;
     Ok(encode(&spec, &[FamilyData { anchors: vec![anchor], simplices: vec![] }])?)
 }
 

@@ -3,35 +3,35 @@
 
 use pgmorl_format::Activation;
 
-/// Past this magnitude tanh rounds to ±1 in f32.
+/// Inputs are clamped to ±CLAMP, where the approximation has reached tanh within its error bound.
 const CLAMP: f32 = 7.905_311;
 
-/// `tanh(x)` as the odd 13/6 rational minimax approximation used by Eigen, XLA and MLAS; its
-/// maximum absolute error against the exact tanh is below 1e-6 over all finite f32 (tested in
-/// `tests::tanh_error_bound` over a dense grid). About 15 multiply-adds and one division, against
-/// ~120 instructions for `libm::tanhf` on a Cortex-M4F.
+/// `tanh(x)` as an odd rational minimax approximation, `x·P(x²)/Q(x²)` with `P` of degree 4 and a
+/// monic `Q` of degree 3, on inputs clamped to ±7.905311. Its maximum absolute error against the exact
+/// tanh is 5.4e-7 (< 1e-6), and its value never exceeds 1 in magnitude, both checked over every f32
+/// in `[2⁻¹², 7.905311]` and a sample below (`runtime/tests/tanh.rs`; the function is exactly odd,
+/// and constant past the clamp). One clamp, 11 multiply-adds and one division: 28 instructions per value on a Cortex-M4F,
+/// against ~120 for `libm::tanhf` and 42 for the 13/6 approximation of Eigen.
+///
+/// The coefficients were fitted by a linearised (Loeb–Lawson) minimax iteration in f64, scaled so
+/// that `Q` is monic, rounded to f32; `runtime/tests/tanh.rs` checks the rounded ones.
 ///
 /// ```
 /// assert!((pgmorl_runtime::activation::tanh(0.5) - 0.5f32.tanh()).abs() < 1e-6);
 /// ```
-// The coefficients are kept as published, digit for digit, so they can be checked against the source.
-#[allow(clippy::excessive_precision)]
 #[inline]
 pub fn tanh(x: f32) -> f32 {
     let x = x.clamp(-CLAMP, CLAMP);
     let x2 = x * x;
-    let mut p = -2.760_768_477_423_55e-16_f32;
-    p = p * x2 + 2.000_187_904_824_77e-13;
-    p = p * x2 - 8.604_671_522_137_35e-11;
-    p = p * x2 + 5.122_297_090_371_14e-8;
-    p = p * x2 + 1.485_722_357_179_79e-5;
-    p = p * x2 + 6.372_619_288_754_36e-4;
-    p = p * x2 + 4.893_524_558_917_86e-3;
-    let mut q = 1.198_258_394_667_02e-6_f32;
-    q = q * x2 + 1.185_347_056_866_54e-4;
-    q = q * x2 + 2.268_434_632_439_00e-3;
-    q = q * x2 + 4.893_525_185_543_85e-3;
-    (x * p / q).clamp(-1.0, 1.0)
+    let mut p = -3.123_152_4e-5_f32;
+    p = p * x2 + 3.639_199_2e-2;
+    p = p * x2 + 1.371_253_6e1;
+    p = p * x2 + 6.470_813e2;
+    p = p * x2 + 5.091_821e3;
+    let mut q = x2 + 1.162_664_26e2;
+    q = q * x2 + 2.344_340_6e3;
+    q = q * x2 + 5.091_825e3;
+    x * p / q
 }
 
 /// Applies an activation in place.
@@ -49,19 +49,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn tanh_error_bound() {
-        // Dense grid over the interesting range plus the saturated tails; exact reference in f64.
-        let mut worst = 0.0f64;
-        let mut x = -10.0f32;
-        while x <= 10.0 {
-            let err = (tanh(x) as f64 - libm::tanh(x as f64)).abs();
-            worst = worst.max(err);
-            x += 1.0 / 4096.0;
+    fn tanh_error_bound_outside_the_clamp() {
+        // Every f32 inside the clamp is checked in tests/tanh.rs; past it the value is tanh(CLAMP).
+        for x in [CLAMP, 8.0, 20.0, 1e30, f32::MAX, f32::INFINITY] {
+            for x in [x, -x] {
+                let err = (tanh(x) as f64 - libm::tanh(x as f64)).abs();
+                assert!(err < 1e-6, "tanh({x}) = {}, error {err}", tanh(x));
+            }
         }
-        for x in [0.0, 1e-30, -1e-30, 1e-7, 20.0, -20.0, f32::MAX, f32::MIN] {
-            worst = worst.max((tanh(x) as f64 - libm::tanh(x as f64)).abs());
-        }
-        assert!(worst < 1e-6, "max abs error {worst}");
+        assert!(tanh(f32::NAN).is_nan());
     }
 
     #[test]
@@ -71,6 +67,5 @@ mod tests {
             assert_eq!(tanh(-x), -tanh(x));
             assert!(tanh(x).abs() <= 1.0);
         }
-        assert_eq!(tanh(f32::INFINITY), 1.0);
     }
 }

@@ -3,8 +3,11 @@
 //! A [`Runtime`] borrows a parsed [`FamilyFile`], maps a preference over the objectives (or target
 //! objectives) to a point of the continuous Pareto front — a family, a simplex and barycentric
 //! coordinates — and evaluates the policy there: normalise the observation, run the MLP with the
-//! anchors' parameters blended by those coordinates, scale the action. No heap, no `unsafe`, no
-//! `std`; every buffer is sized by the const generic `W` (the widest layer) and checked at load.
+//! anchors' parameters blended by those coordinates, scale the action. No heap, no
+//! `std`; every buffer is sized by the const generic `W` (the widest layer) and checked at load. No
+//! `unsafe` either, except the dense-layer kernel for Arm VFP cores (feature `arm-asm`, on by
+//! default; inline assembly with its safety argument), which computes the portable kernel's results
+//! bit for bit.
 //!
 //! Two modes:
 //! * **streamed** ([`Runtime::streamed`]): blends the anchors while reading them from the file, with
@@ -32,9 +35,12 @@
 //! ```
 #![no_std]
 #![deny(missing_docs)]
-#![forbid(unsafe_code)]
+// One audited exception: the Arm VFP kernel (`kernel_arm`, its reason and safety argument there).
+#![deny(unsafe_code)]
 
 pub mod activation;
+#[cfg(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"))]
+mod kernel_arm;
 pub mod mlp;
 pub mod select;
 

@@ -18,7 +18,12 @@ pub mod firmware {
         let mut cmd = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
         cmd.current_dir(dir()).args(["build", "--release", "--bin", bin, "--target-dir"]).arg(&target);
         for f in features {
-            cmd.args(["--features", f]);
+            // A cargo flag (e.g. `--no-default-features`) passes through; anything else is a feature.
+            if f.starts_with("--") {
+                cmd.arg(f)
+            } else {
+                cmd.args(["--features", f])
+            };
         }
         // Variables of the outer host build must not leak into the MCU build.
         for var in ["RUSTFLAGS", "CARGO_ENCODED_RUSTFLAGS", "CARGO_BUILD_TARGET", "CARGO_TARGET_DIR"] {

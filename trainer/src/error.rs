@@ -62,6 +62,12 @@ pub enum TrainerError {
         /// The decoder's reason.
         error: pgmorl_format::FormatError,
     },
+    /// The policies cannot be exported together; the message says why.
+    #[error("export: {reason}")]
+    Export {
+        /// Why.
+        reason: String,
+    },
     /// A libtorch operation failed.
     #[error("libtorch: {0}")]
     Tch(#[from] tch::TchError),

@@ -1,12 +1,28 @@
-//! A trained policy as a family file (FORMAT.md): one family of one anchor, whose objectives are the
-//! policy's evaluated F and whose weight is ω, with the record the rollouts ran. The runtime loads it
-//! and acts exactly as the trainer's own evaluation did.
+//! Trained policies as a family file (FORMAT.md). Each anchor is one policy with its evaluated
+//! objectives F(π) and training weight ω, carrying the record the rollouts ran; the runtime loads the
+//! file and acts exactly as the trainer's own evaluation did.
+//!
+//! [`family_file`] writes one policy (one family of one anchor). [`families_file`] writes policies
+//! grouped into families: within a family the anchors are ordered by their first objective and
+//! consecutive ones joined by an edge, the runtime's interpolation segments (PGMORL interpolates
+//! between neighbouring policies of a family, Section 4.3 of the paper).
 
 use std::path::Path;
 
 use pgmorl_format::{AnchorData, FamilyData, FileSpec, encode};
 
 use crate::{Policy, TrainerError, Weight};
+
+/// One trained policy as an anchor: the policy, its evaluated objectives F(π) and its weight ω.
+#[derive(Debug, Clone, Copy)]
+pub struct Anchor<'a> {
+    /// The policy.
+    pub policy: &'a Policy,
+    /// Its evaluated objectives.
+    pub objectives: &'a [f64],
+    /// The weight it was trained for.
+    pub weight: &'a Weight,
+}
 
 /// Encodes `policy` as a one-anchor family file for environment `env` with `objective_names`, the
 /// objectives `objectives` (its evaluated F) and training weight `weight`.
@@ -17,33 +33,86 @@ pub fn family_file(
     objectives: &[f64],
     weight: &Weight,
 ) -> Result<Vec<u8>, TrainerError> {
-    let m = policy.num_objectives();
-    for (what, got) in [
-        ("objective names", objective_names.len()),
-        ("objectives", objectives.len()),
-        ("weight components", weight.len()),
-    ] {
-        if got != m {
-            return Err(TrainerError::Mismatch { what, policy: m, env: got });
-        }
-    }
-    let d = policy.obs_dim();
-    let record = policy.record()?;
-    let anchor = AnchorData {
-        objectives: objectives.iter().map(|&f| f as f32).collect(),
-        weight: weight.as_slice().to_vec(),
-        obs_mean: record[..d].to_vec(),
-        obs_inv_std: record[d..2 * d].to_vec(),
-        params: record[2 * d..].to_vec(),
+    families_file(env, objective_names, &[vec![Anchor { policy, objectives, weight }]])
+}
+
+/// Encodes families of trained policies (each family a non-empty list of anchors) as one family file.
+/// All policies must share the architecture, observation clip and action bounds (they are one file's
+/// [`FileSpec`]); anchors within a family are joined into a chain of edges in the order of their first
+/// objective.
+pub fn families_file(
+    env: &str,
+    objective_names: &[&str],
+    families: &[Vec<Anchor<'_>>],
+) -> Result<Vec<u8>, TrainerError> {
+    let Some(first) = families.iter().flatten().next() else {
+        return Err(TrainerError::Export { reason: "no policies to export".into() });
     };
+    let m = first.policy.num_objectives();
+    let reference = first.policy.shape(true);
+    let mut data = Vec::with_capacity(families.len());
+    for (f, family) in families.iter().enumerate() {
+        if family.is_empty() {
+            return Err(TrainerError::Export { reason: format!("family {f} has no policies") });
+        }
+        let mut anchors = Vec::with_capacity(family.len());
+        for (a, anchor) in family.iter().enumerate() {
+            for (what, got) in [
+                ("objective names", objective_names.len()),
+                ("objectives", anchor.objectives.len()),
+                ("weight components", anchor.weight.len()),
+                ("objectives of every policy", anchor.policy.num_objectives()),
+            ] {
+                if got != m {
+                    return Err(TrainerError::Mismatch { what, policy: m, env: got });
+                }
+            }
+            let shape = anchor.policy.shape(true);
+            if anchor.policy.architecture() != first.policy.architecture()
+                || shape.obs_clip != reference.obs_clip
+                || shape.action_low != reference.action_low
+                || shape.action_high != reference.action_high
+            {
+                return Err(TrainerError::Export {
+                    reason: format!(
+                        "policy {a} of family {f} differs from the first policy in architecture, \
+                         observation clip or action bounds; one file holds one policy shape"
+                    ),
+                });
+            }
+            if let Some(bad) = anchor.objectives.iter().position(|v| !v.is_finite()) {
+                return Err(TrainerError::Export {
+                    reason: format!("policy {a} of family {f}: objective {bad} is not finite"),
+                });
+            }
+            let d = anchor.policy.obs_dim();
+            let record = anchor.policy.record()?;
+            anchors.push(AnchorData {
+                objectives: anchor.objectives.iter().map(|&v| v as f32).collect(),
+                weight: anchor.weight.as_slice().to_vec(),
+                obs_mean: record[..d].to_vec(),
+                obs_inv_std: record[d..2 * d].to_vec(),
+                params: record[2 * d..].to_vec(),
+            });
+        }
+        anchors.sort_by(|a, b| a.objectives[0].total_cmp(&b.objectives[0]));
+        let simplices = (1..anchors.len()).map(|i| vec![(i - 1) as u16, i as u16]).collect();
+        data.push(FamilyData { anchors, simplices });
+    }
     // The file carries the exact observation → action map the rollouts used (clip, action bounds).
-    let shape = policy.shape(true);
-    let mut spec = FileSpec::new(env, objective_names, policy.architecture());
-    spec.obs_clip = shape.obs_clip;
-    spec.action_low = shape.action_low.to_vec();
-    spec.action_high = shape.action_high.to_vec();
-    spec.action_clip = shape.action_clip;
-    Ok(encode(&spec, &[FamilyData { anchors: vec![anchor], simplices: vec![] }])?)
+    let mut spec = FileSpec::new(env, objective_names, first.policy.architecture());
+    spec.obs_clip = reference.obs_clip;
+    spec.action_low = reference.action_low.to_vec();
+    spec.action_high = reference.action_high.to_vec();
+    spec.action_clip = reference.action_clip;
+    Ok(encode(&spec, &data)?)
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so a crash never leaves half a file.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), TrainerError> {
+    let tmp = path.with_extension("pgmf.tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| TrainerError::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| TrainerError::io(path, e))
 }
 
 /// [`family_file`], written to `path` (through a temporary file and a rename).
@@ -55,10 +124,7 @@ pub fn write_family_file(
     objectives: &[f64],
     weight: &Weight,
 ) -> Result<(), TrainerError> {
-    let bytes = family_file(policy, env, objective_names, objectives, weight)?;
-    let tmp = path.with_extension("pgmf.tmp");
-    std::fs::write(&tmp, bytes).map_err(|e| TrainerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| TrainerError::io(path, e))
+    write_atomically(path, &family_file(policy, env, objective_names, objectives, weight)?)
 }
 
 #[cfg(test)]
@@ -90,5 +156,49 @@ mod tests {
             pgmorl_runtime::mlp::act(&shape, &record, &obs, &mut b, &mut scratch).unwrap();
             assert_eq!(a, b);
         }
+    }
+
+    #[test]
+    fn families_are_chains_ordered_by_the_first_objective_and_act_like_their_policies() {
+        let policies: Vec<Policy> = (0..3).map(|k| Policy::new(4, 2, 2, &[8], &[8], 10 + k).unwrap()).collect();
+        let weights: Vec<Weight> =
+            [[0.2, 0.8], [0.8, 0.2], [0.5, 0.5]].iter().map(|w| Weight::new(w).unwrap()).collect();
+        let objs = [[1.0, 9.0], [9.0, 1.0], [3.0, 3.0]];
+        let anchor = |k: usize| Anchor { policy: &policies[k], objectives: &objs[k], weight: &weights[k] };
+        // Family 0 given out of order: policy 1 (F₀ = 9) before policy 0 (F₀ = 1).
+        let bytes = families_file("point-mass", &["x", "y"], &[vec![anchor(1), anchor(0)], vec![anchor(2)]]).unwrap();
+        let aligned = AlignedBytes::new(&bytes);
+        let file = FamilyFile::parse(aligned.as_bytes()).unwrap();
+        assert_eq!((file.num_families(), file.num_anchors()), (2, 3));
+        assert_eq!(file.family(0).unwrap().num_anchors(), 2);
+        assert_eq!(file.anchor(0).unwrap().objectives, &[1.0, 9.0]);
+        assert_eq!(file.anchor(1).unwrap().objectives, &[9.0, 1.0]);
+        // At each anchor's objectives the runtime runs exactly that policy.
+        let mut rt = pgmorl_runtime::Runtime::<{ crate::policy::MAX_WIDTH }>::streamed(file).unwrap();
+        let obs = [0.3, -1.0, 0.5, 2.0];
+        for (k, o) in objs.iter().enumerate() {
+            rt.set_target(&[o[0] as f32, o[1] as f32]).unwrap();
+            let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+            rt.act(&obs, &mut a).unwrap();
+            let record = policies[k].record().unwrap();
+            pgmorl_runtime::mlp::act(&policies[k].shape(true), &record, &obs, &mut b, &mut Scratch::new()).unwrap();
+            assert_eq!(a, b, "anchor of policy {k}");
+        }
+    }
+
+    #[test]
+    fn export_rejects_mixed_shapes_and_empty_families() {
+        let small = Policy::new(4, 2, 2, &[8], &[8], 1).unwrap();
+        let wide = Policy::new(4, 2, 2, &[16], &[8], 2).unwrap();
+        let w = Weight::new(&[0.5, 0.5]).unwrap();
+        let a = Anchor { policy: &small, objectives: &[1.0, 2.0], weight: &w };
+        let b = Anchor { policy: &wide, objectives: &[2.0, 1.0], weight: &w };
+        let err = families_file("point-mass", &["x", "y"], &[vec![a, b]]).unwrap_err();
+        assert!(matches!(err, TrainerError::Export { .. }), "{err}");
+        let err = families_file("point-mass", &["x", "y"], &[vec![a], vec![]]).unwrap_err();
+        assert!(err.to_string().contains("family 1 has no policies"), "{err}");
+        assert!(families_file("point-mass", &["x", "y"], &[]).is_err());
+        let nan = Anchor { policy: &small, objectives: &[f64::NAN, 2.0], weight: &w };
+        assert!(families_file("point-mass", &["x", "y"], &[vec![nan]]).is_err());
     }
 }

@@ -2,8 +2,12 @@
 //!
 //! * `pgmorl mopg --env hopper --weight 0.5,0.5 --iterations N --seed S --out DIR [--export FILE]`
 //!   trains one policy with MOPG, saves it into DIR and optionally exports a one-anchor family file;
+//! * `pgmorl export --env hopper --family DIR,DIR --family DIR --out FILE [--pareto]` writes saved
+//!   policies, grouped into families, as one family file (with `--pareto`, only the non-dominated
+//!   ones), and prints the set's hypervolume and sparsity;
 //! * `pgmorl eval FILE --env NAME --episodes K` runs a family file through the runtime in the
-//!   environment and prints the objectives achieved next to the ones the file predicts.
+//!   environment and prints the objectives achieved next to the ones the file predicts
+//!   (`--record-obs CSV` also writes the observations, a trace for the firmware example).
 
 use std::path::PathBuf;
 
@@ -15,7 +19,7 @@ use pgmorl_format::{AlignedBytes, FamilyFile};
 use pgmorl_trainer::mopg::{self, MopgConfig};
 use pgmorl_trainer::policy::MAX_WIDTH;
 use pgmorl_trainer::testing::PointMass;
-use pgmorl_trainer::{Policy, Weight, export};
+use pgmorl_trainer::{Policy, Weight, export, metrics};
 
 #[derive(Parser)]
 #[command(name = "pgmorl", version, about = "PGMORL: prediction-guided multi-objective RL for robots")]
@@ -62,6 +66,22 @@ enum Command {
         #[arg(long)]
         eval_episodes: Option<usize>,
     },
+    /// Combine saved policies (directories written by `mopg --out`) into one family file.
+    Export {
+        /// Environment the policies were trained on.
+        #[arg(long)]
+        env: String,
+        /// One family: its policy directories, comma-separated. Repeat for each family.
+        #[arg(long = "family", required = true)]
+        families: Vec<String>,
+        /// The family file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Keep only the Pareto set: drop every policy another given policy dominates (and families
+        /// left empty).
+        #[arg(long)]
+        pareto: bool,
+    },
     /// Run a family file through the runtime in an environment.
     Eval {
         /// The family file.
@@ -78,6 +98,10 @@ enum Command {
         /// Seed of the episodes' initial states (the training seed repeats the trainer's evaluation).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Also write every observation given to the policy to this CSV file (one per line), e.g. as
+        /// a trace for the firmware example.
+        #[arg(long)]
+        record_obs: Option<PathBuf>,
     },
 }
 
@@ -160,7 +184,76 @@ fn main() -> Result<()> {
                 println!("family file written to {}", path.display());
             }
         }
-        Command::Eval { file, env, episodes, weight, seed } => {
+        Command::Export { env, families, out, pareto } => {
+            let spec = make_env(&env).with_context(|| format!("--env {env}"))?.spec().clone();
+            let mut loaded: Vec<Vec<(Policy, mopg::Report, Weight)>> = Vec::new();
+            for family in &families {
+                let mut members = Vec::new();
+                for dir in family.split(',').map(str::trim).filter(|d| !d.is_empty()) {
+                    let dir = PathBuf::from(dir);
+                    let policy = Policy::load(&dir).with_context(|| format!("--family: loading {}", dir.display()))?;
+                    let path = dir.join("report.json");
+                    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+                    let report: mopg::Report =
+                        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+                    let weight =
+                        Weight::new(&report.weight).with_context(|| format!("weight in {}", path.display()))?;
+                    if policy.obs_dim() != spec.obs_dim || policy.act_dim() != spec.act_dim {
+                        bail!(
+                            "{} was not trained on --env {env} (observation or action dimension differs)",
+                            dir.display()
+                        );
+                    }
+                    members.push((policy, report, weight));
+                }
+                if members.is_empty() {
+                    bail!("--family {family:?} names no policy directory");
+                }
+                loaded.push(members);
+            }
+            let all: Vec<&[f64]> = loaded.iter().flatten().map(|(_, r, _)| r.objectives_after.as_slice()).collect();
+            let keep = |objectives: &[f64]| !pareto || !all.iter().any(|o| metrics::dominates(o, objectives));
+            for (f, family) in families.iter().enumerate() {
+                for (dir, (_, report, _)) in family.split(',').map(str::trim).filter(|d| !d.is_empty()).zip(&loaded[f])
+                {
+                    if !keep(&report.objectives_after) {
+                        println!("dropped {dir}: dominated (objectives {:?})", report.objectives_after);
+                    }
+                }
+            }
+            let anchors: Vec<Vec<export::Anchor<'_>>> = loaded
+                .iter()
+                .map(|f| {
+                    f.iter()
+                        .filter(|(_, report, _)| keep(&report.objectives_after))
+                        .map(|(policy, report, weight)| export::Anchor {
+                            policy,
+                            objectives: &report.objectives_after,
+                            weight,
+                        })
+                        .collect::<Vec<_>>()
+                })
+                .filter(|f| !f.is_empty())
+                .collect();
+            let kept: Vec<&[f64]> = anchors.iter().flatten().map(|a| a.objectives).collect();
+            let origin = vec![0.0; spec.num_objectives];
+            println!(
+                "set of {} policies: hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
+                kept.len(),
+                metrics::hypervolume(&kept, &origin),
+                metrics::sparsity(&kept)
+            );
+            let bytes = export::families_file(&env, spec.objective_names, &anchors)?;
+            export::write_atomically(&out, &bytes).with_context(|| format!("--out {}", out.display()))?;
+            println!(
+                "family file written to {}: {} families, {} anchors, {} bytes",
+                out.display(),
+                anchors.len(),
+                anchors.iter().map(Vec::len).sum::<usize>(),
+                bytes.len()
+            );
+        }
+        Command::Eval { file, env, episodes, weight, seed, record_obs } => {
             let bytes = AlignedBytes::read(&file).with_context(|| format!("reading {}", file.display()))?;
             let parsed = FamilyFile::parse(bytes.as_bytes())
                 .map_err(|e| anyhow::anyhow!("{}: not a valid family file: {e:?}", file.display()))?;
@@ -185,9 +278,16 @@ fn main() -> Result<()> {
             let predicted: Vec<f32> = rt.selection().objectives.to_vec();
             let mut achieved = vec![0.0f64; m];
             let mut action = vec![0.0; spec.act_dim];
+            let mut trace = String::new();
             for ep in 0..episodes.max(1) {
                 let mut obs = envi.reset(mopg::eval_seed(seed, ep));
                 for _ in 0..spec.horizon {
+                    if record_obs.is_some() {
+                        // `{}` prints the shortest decimal that parses back to the same f32.
+                        let line: Vec<String> = obs.iter().map(|v| v.to_string()).collect();
+                        trace.push_str(&line.join(","));
+                        trace.push('\n');
+                    }
                     rt.act(&obs, &mut action).map_err(|e| anyhow::anyhow!("runtime act: {e:?}"))?;
                     let step = envi.step(&action)?;
                     for (a, r) in achieved.iter_mut().zip(&step.rewards) {
@@ -198,6 +298,16 @@ fn main() -> Result<()> {
                         break;
                     }
                 }
+            }
+            if let Some(path) = &record_obs {
+                let header = format!(
+                    "# {env}: observations given to the policy of {} (pgmorl eval --episodes {} --seed {seed}{})\n",
+                    file.display(),
+                    episodes.max(1),
+                    weight.as_deref().map(|w| format!(" --weight {w}")).unwrap_or_default()
+                );
+                std::fs::write(path, header + &trace).with_context(|| format!("--record-obs {}", path.display()))?;
+                println!("observations written to {}", path.display());
             }
             println!("objective    predicted   achieved (mean of {} episodes)", episodes.max(1));
             for (k, n) in spec.objective_names.iter().enumerate() {

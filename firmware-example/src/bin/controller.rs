@@ -1,11 +1,11 @@
-//! The controller: parse the embedded family file (checksum verified on the target), then run the
-//! committed observation trace through `act` for several preferences — switching preference in the
-//! middle of the trace, landing on a family boundary, and a target query — in both runtime modes,
-//! printing every selection and action as exact hex bits.
+//! The controller: for each embedded family file (a trained one, then a synthetic one), parse it
+//! (checksum verified on the target), then run its observation trace through `act` for several
+//! preferences — switching preference in the middle of the trace, landing on a family boundary, and
+//! a target query — in both runtime modes, printing every selection and action as exact hex bits.
 //!
-//! Output lines (all values are f32 bits in hex):
-//! `file <env> <crc> <families> <anchors>`, `select <segment> <family> <simplex|-> <coords…>`,
-//! `act <segment> <step> <streamed|cached> <action…>`, and `done` or `error: <reason>`.
+//! Output lines (all values are f32 bits in hex): `file <trained|synthetic> <env> <crc> <families>
+//! <anchors>`, `select <segment> <family> <simplex|-> <coords…>`, `act <segment> <step>
+//! <streamed|cached> <action…>`, and `done` or `error: <reason>`.
 #![no_std]
 #![no_main]
 
@@ -66,22 +66,33 @@ fn report(segment: usize, sel: &Selection) {
 }
 
 fn run(cache: &'static mut [f32]) -> Result<(), Failure> {
-    let bytes: &'static [u8] = embed!("controller.pgmf");
+    let files: [(&str, &'static [u8], &'static [u8], usize); 2] = [
+        ("trained", embed!("trained.pgmf"), embed!("trace_trained.bin"), sizes::TRAINED_STEPS),
+        ("synthetic", embed!("synthetic.pgmf"), embed!("trace_synthetic.bin"), sizes::SYNTHETIC_STEPS),
+    ];
+    for (label, bytes, trace, steps) in files {
+        run_file(label, bytes, trace, steps, cache)?;
+    }
+    Ok(())
+}
+
+/// Replays the schedule over one file's trace, in both modes.
+fn run_file(label: &str, bytes: &'static [u8], trace: &[u8], steps: usize, cache: &mut [f32]) -> Result<(), Failure> {
     let file = FamilyFile::parse(bytes)?;
     let crc = u32::from_le_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
-    hprintln!("file {} {:08x} {} {}", file.env(), crc, file.num_families(), file.num_anchors());
+    hprintln!("file {} {} {:08x} {} {}", label, file.env(), crc, file.num_families(), file.num_anchors());
     let m = file.num_objectives();
 
     let mut streamed = Runtime::<W>::streamed(file)?;
-    let mut cached = Runtime::<W>::cached(file, cache)?;
-    let trace: &'static [u8] = embed!("trace.bin");
-    let mut obs = [0.0f32; sizes::TRACE_OBS_DIM];
+    let mut cached = Runtime::<W>::cached(file, &mut cache[..file.record_len()])?;
+    let mut obs = [0.0f32; sizes::MAX_OBS_DIM];
+    let obs = &mut obs[..file.obs_dim()];
     let mut action = [0.0f32; 32];
     let action = &mut action[..file.act_dim()];
 
     for segment in 0..schedule::SEGMENTS {
-        for step in 0..sizes::TRACE_STEPS {
-            match schedule::query(&file, segment, step, sizes::TRACE_STEPS) {
+        for step in 0..steps {
+            match schedule::query(&file, segment, step, steps) {
                 Some(schedule::Query::Preference(w)) => {
                     report(segment, streamed.set_preference(&w[..m])?);
                     cached.set_preference(&w[..m])?;
@@ -96,9 +107,9 @@ fn run(cache: &'static mut [f32]) -> Result<(), Failure> {
             for (o, b) in obs.iter_mut().zip(row.chunks_exact(4)) {
                 *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
             }
-            streamed.act(&obs, action)?;
+            streamed.act(obs, action)?;
             hprintln!("act {} {} streamed {}", segment, step, Bits(action));
-            cached.act(&obs, action)?;
+            cached.act(obs, action)?;
             hprintln!("act {} {} cached {}", segment, step, Bits(action));
         }
     }

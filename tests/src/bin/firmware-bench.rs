@@ -3,7 +3,7 @@
 //! own TCG plugin (`firmware-example/tools/insncount.c`, built here with gcc); stack high-water mark of
 //! each call (painted stack); section sizes and the runtime's code size.
 //!
-//! `cargo run -p pgmorl-tests --bin firmware-bench --release`
+//! `cargo run -p pgmorl-tests --bin firmware-bench --release [-- --portable]`
 
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -21,7 +21,13 @@ fn main() {
         .expect("gcc");
     assert!(status.success(), "building the QEMU plugin failed");
 
-    let elf = firmware::build("bench", "bench", &[]);
+    // `--portable`: the runtime without its Arm assembly kernel (feature `arm-asm` off).
+    let portable = std::env::args().any(|a| a == "--portable");
+    let elf = if portable {
+        firmware::build("bench", "bench-portable", &["--no-default-features"])
+    } else {
+        firmware::build("bench", "bench", &[])
+    };
     let start = firmware::symbol(&elf, "pgmorl_bench_start").expect("marker pgmorl_bench_start");
     let end = firmware::symbol(&elf, "pgmorl_bench_end").expect("marker pgmorl_bench_end");
     let arg = format!("{},start={start:#x},end={end:#x}", plugin.display());
@@ -59,7 +65,8 @@ fn main() {
         regions.iter().zip(&counts).find(|((l, _), _)| *l == label).map(|((_, s), c)| (c - overhead, s - base_stack))
     };
     println!(
-        "QEMU 7.2 mps2-an386 (Cortex-M4F), thumbv7em-none-eabihf, runtime at opt-level 3; marker overhead {overhead} instructions subtracted."
+        "QEMU 7.2 mps2-an386 (Cortex-M4F), thumbv7em-none-eabihf, runtime at opt-level 3, {} dense kernel; marker overhead {overhead} instructions subtracted.",
+        if portable { "portable (safe Rust)" } else { "assembly (`arm-asm`)" }
     );
     println!();
     println!(

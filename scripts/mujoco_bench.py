@@ -9,6 +9,9 @@ Setup (throwaway venv, never committed):
     cargo build --release -p pgmorl-envs --bin envbench
     /tmp/mjvenv/bin/python scripts/mujoco_bench.py --envbench target/release/envbench
 
+`--baseline OTHER_ENVBENCH` also measures a second build (e.g. before a change) in the same rounds, so
+that before/after ratios come from the same moment of a shared machine.
+
 Both sides step with uniform random actions in [-1, 1] and reset on termination or truncation.
 MuJoCo's numbers include Gymnasium's Python step overhead, which is how RL code uses it.
 """
@@ -75,16 +78,18 @@ def main():
     ap.add_argument("--envbench", default=os.path.join("target", "release", "envbench"))
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--baseline", help="a second envbench binary measured in the same rounds")
     ap.add_argument("--json", help="also write the table to this JSON file")
     args = ap.parse_args()
     args.envbench = os.path.abspath(args.envbench)
+    baseline = os.path.abspath(args.baseline) if args.baseline else None
     json_path = os.path.abspath(args.json) if args.json else None
     # MuJoCo writes MUJOCO_LOG.TXT into the working directory on model warnings; keep it out of the repo.
     os.chdir(tempfile.gettempdir())
 
     table = []
     for name, env_id in PAIRS:
-        best_mj, best_rs, mj_dt, rs_row = 0.0, 0.0, None, None
+        best_mj, best_rs, best_base, mj_dt, rs_row = 0.0, 0.0, 0.0, None, None
         for _ in range(args.repeats):
             sps, mj_dt = mujoco_steps_per_s(env_id, args.seconds)
             best_mj = max(best_mj, sps)
@@ -92,6 +97,10 @@ def main():
             if not rs_row.get("available"):
                 break
             best_rs = max(best_rs, rs_row["steps_per_s"])
+            if baseline:
+                base_row = rust_row(baseline, name, args.seconds)
+                if base_row.get("available"):
+                    best_base = max(best_base, base_row["steps_per_s"])
         row = {"env": name, "mujoco_id": env_id, "mujoco_steps_per_s": round(best_mj), "mujoco_control_dt": mj_dt}
         if rs_row and rs_row.get("available"):
             row.update(
@@ -100,6 +109,8 @@ def main():
                 ratio=best_rs / best_mj,
                 sim_time_ratio=(best_rs * rs_row["control_dt"]) / (best_mj * mj_dt),
             )
+            if best_base > 0.0:
+                row.update(baseline_steps_per_s=round(best_base), baseline_ratio=best_base / best_mj)
         table.append(row)
         print_row(row)
         sys.stdout.flush()
@@ -114,6 +125,11 @@ def print_row(r):
             f"{r['env']:<12} {r['mujoco_id']:<18} MuJoCo {r['mujoco_steps_per_s']:>7} steps/s (dt {r['mujoco_control_dt']:.3f})"
             f"  Rust {r['rust_steps_per_s']:>7} steps/s (dt {r['rust_control_dt']:.3f})"
             f"  ratio {r['ratio']:.2f}x  (simulated time {r['sim_time_ratio']:.2f}x)"
+            + (
+                f"  baseline {r['baseline_steps_per_s']:>7} steps/s, ratio {r['baseline_ratio']:.2f}x"
+                if "baseline_steps_per_s" in r
+                else ""
+            )
         )
     else:
         print(f"{r['env']:<12} {r['mujoco_id']:<18} MuJoCo {r['mujoco_steps_per_s']:>7} steps/s  Rust: not built yet")

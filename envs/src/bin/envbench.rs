@@ -2,10 +2,11 @@
 //! build, and the batch throughput on a rayon pool.
 //!
 //! ```text
-//! envbench [--seconds S] [--threads N] [--batch N] [--only NAME] [--json]
+//! envbench [--seconds S] [--steps N] [--threads N] [--batch N] [--only NAME] [--json]
 //! ```
 //! Actions are uniform random in [-1, 1]; episodes reset on termination or truncation (the reset is
-//! timed too).
+//! timed too). `--steps N` runs exactly N single-thread control steps instead of a time budget (for
+//! `perf` and CPU-time comparisons of two builds); `--batch 0` skips the batch measurement.
 
 use std::time::Instant;
 
@@ -13,6 +14,7 @@ use pgmorl_envs::{BatchEnv, EnvError, MoEnv, NAMES, make};
 
 struct Args {
     seconds: f64,
+    steps: Option<u64>,
     threads: usize,
     batch: usize,
     only: Option<String>,
@@ -20,18 +22,21 @@ struct Args {
 }
 
 fn parse_args() -> Result<Args, String> {
-    let mut a = Args { seconds: 2.0, threads: 2, batch: 8, only: None, json: false };
+    let mut a = Args { seconds: 2.0, steps: None, threads: 2, batch: 8, only: None, json: false };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match flag.as_str() {
             "--seconds" => a.seconds = value("--seconds")?.parse().map_err(|e| format!("--seconds: {e}"))?,
+            "--steps" => a.steps = Some(value("--steps")?.parse().map_err(|e| format!("--steps: {e}"))?),
             "--threads" => a.threads = value("--threads")?.parse().map_err(|e| format!("--threads: {e}"))?,
             "--batch" => a.batch = value("--batch")?.parse().map_err(|e| format!("--batch: {e}"))?,
             "--only" => a.only = Some(value("--only")?),
             "--json" => a.json = true,
             "-h" | "--help" => {
-                return Err("usage: envbench [--seconds S] [--threads N] [--batch N] [--only NAME] [--json]".into());
+                return Err(
+                    "usage: envbench [--seconds S] [--steps N] [--threads N] [--batch N] [--only NAME] [--json]".into(),
+                );
             }
             other => return Err(format!("unknown argument {other:?}")),
         }
@@ -52,8 +57,8 @@ impl Xs {
     }
 }
 
-/// Control steps per second of one environment on this thread.
-fn single(env: &mut dyn MoEnv, seconds: f64) -> Result<f64, EnvError> {
+/// Control steps per second of one environment on this thread, over `seconds` or exactly `steps` steps.
+fn single(env: &mut dyn MoEnv, seconds: f64, steps_wanted: Option<u64>) -> Result<f64, EnvError> {
     let mut xs = Xs(0x9E37_79B9_7F4A_7C15);
     let mut a = vec![0.0; env.spec().act_dim];
     let mut episode = 0;
@@ -65,8 +70,13 @@ fn single(env: &mut dyn MoEnv, seconds: f64) -> Result<f64, EnvError> {
     }
     let start = Instant::now();
     let mut steps = 0u64;
-    while start.elapsed().as_secs_f64() < seconds {
-        for _ in 0..256 {
+    let more = |steps: u64| match steps_wanted {
+        Some(n) => steps < n,
+        None => start.elapsed().as_secs_f64() < seconds,
+    };
+    while more(steps) {
+        let chunk = steps_wanted.map_or(256, |n| (n - steps).min(256));
+        for _ in 0..chunk {
             xs.fill(&mut a);
             let s = env.step(&a)?;
             if s.terminated || s.truncated {
@@ -74,7 +84,7 @@ fn single(env: &mut dyn MoEnv, seconds: f64) -> Result<f64, EnvError> {
                 env.reset(episode);
             }
         }
-        steps += 256;
+        steps += chunk;
     }
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
@@ -131,16 +141,18 @@ fn main() {
             }
         };
         let dt = env.spec().control_dt;
-        let one = match single(env.as_mut(), args.seconds) {
+        let one = match single(env.as_mut(), args.seconds, args.steps) {
             Ok(v) => v,
             Err(e) => {
                 eprintln!("{name}: {e}");
                 std::process::exit(1);
             }
         };
-        let many = match batched(name, args.batch, args.threads, args.seconds) {
-            Ok(v) => v,
-            Err(e) => {
+        // `--batch 0` skips the batch measurement.
+        let many = match (args.batch > 0).then(|| batched(name, args.batch, args.threads, args.seconds)) {
+            None => 0.0,
+            Some(Ok(v)) => v,
+            Some(Err(e)) => {
                 eprintln!("{name}: {e}");
                 std::process::exit(1);
             }

@@ -37,11 +37,13 @@ static SPEC: EnvSpec = EnvSpec {
     control_dt: DT * FRAME_SKIP as f32,
 };
 
-/// Physics settings: the MuJoCo timestep with 2 rapier substeps (limits overshoot by up to 4° under
-/// random actions against 2° with 4 substeps, at twice the speed), density 5, floor friction 1.
+/// Physics settings: the MuJoCo timestep with 1 rapier substep and 4 PGS iterations, density 5, floor
+/// friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
+/// against 1.9 cm deepest under 10k random or bang-bang steps) and limits overshoot more (7° against 4°).
 const PHYSICS: Physics = Physics {
     dt: DT,
-    solver_iterations: 2,
+    solver_iterations: 1,
+    pgs_iterations: 4,
     density: 5.0,
     floor_friction: 1.0,
     prediction_distance: 0.1,

@@ -69,11 +69,13 @@ static SPEC: EnvSpec = EnvSpec {
     control_dt: DT * FRAME_SKIP as f32,
 };
 
-/// Physics settings: MuJoCo's timestep with 2 rapier substeps (limit overshoot about 1°), density
-/// 1000, floor friction 1.
+/// Physics settings: MuJoCo's timestep with 1 rapier substep and 4 PGS iterations (in the 2,500-step
+/// random and bang-bang runs: limit overshoot 2.4°, deepest contact 0.8 cm; with 2 substeps 1.9° and
+/// 0.5 cm, at half the speed), density 1000, floor friction 1.
 const PHYSICS: Physics = Physics {
     dt: DT,
-    solver_iterations: 2,
+    solver_iterations: 1,
+    pgs_iterations: 4,
     density: 1000.0,
     floor_friction: 1.0,
     prediction_distance: 0.1,

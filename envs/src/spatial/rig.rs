@@ -67,8 +67,13 @@ pub(crate) struct Link {
 pub(crate) struct Physics {
     /// Physics time step (MuJoCo `timestep`).
     pub dt: f32,
-    /// Rapier substeps per physics step.
+    /// Rapier substeps per physics step. Each substep rebuilds and factorises the multibody's mass
+    /// matrix, which is most of the cost of a step.
     pub solver_iterations: usize,
+    /// PGS iterations on the contact and limit constraints inside each substep (rapier's
+    /// `num_internal_pgs_iterations`, default 1). They reuse the substep's factorised mass matrix, so
+    /// they are cheap; with one substep, 4 of them keep contacts about as shallow as 2 substeps did.
+    pub pgs_iterations: usize,
     /// Geom density (kg/m³).
     pub density: f32,
     /// Sliding friction of robot–floor contacts (MuJoCo takes the maximum of the pair).
@@ -81,9 +86,18 @@ pub(crate) struct Physics {
     pub self_collision: bool,
 }
 
+/// Separation (m) beyond which a robot–robot solver contact is dropped. The contacts are recomputed
+/// every physics step, and a speculative contact at separation `d` only pushes when the two bodies
+/// close faster than `d / dt`: 0.05 m at the Humanoid's dt 0.003 s is 16.7 m/s, above every body
+/// speed measured under random and bang-bang actions (11 m/s). The 0.1 m prediction distance is kept
+/// for the floor, where fast feet need it; between limbs it only made inactive constraints (5 of the
+/// 6 self-contacts per step under random actions), each costing a multibody mass-matrix solve.
+const SELF_CONTACT_REACH: f32 = 0.05;
+
 /// Contact filter for self-collisions: MuJoCo never lets a body touch its parent body. Rapier's own
 /// parent/child rule cannot see across the massless links of multi-hinge bodies, so the excluded
-/// pairs are listed here, by rigid-body handle.
+/// pairs are listed here, by rigid-body handle. It also drops robot–robot contacts farther apart
+/// than [`SELF_CONTACT_REACH`].
 struct SelfCollision {
     /// `(handle index, handle index)` of each excluded body pair, smaller index first, sorted.
     excluded: Vec<(u32, u32)>,
@@ -98,6 +112,17 @@ impl PhysicsHooks for SelfCollision {
             }
         }
         Some(SolverFlags::COMPUTE_RIGID_IMPULSES)
+    }
+
+    fn modify_solver_contacts(&self, c: &mut ContactModificationContext) {
+        // Robot–floor pairs (the floor body is fixed) keep every contact.
+        let dynamic = |h: Option<RigidBodyHandle>| h.and_then(|h| c.bodies.get(h)).is_some_and(|rb| rb.is_dynamic());
+        if !(dynamic(c.rigid_body1) && dynamic(c.rigid_body2)) {
+            return;
+        }
+        if let ModifiableContacts::Rigid(m) = &mut c.contacts {
+            m.solver_contacts.retain(|sc| sc.dist <= SELF_CONTACT_REACH);
+        }
     }
 }
 
@@ -135,6 +160,7 @@ impl Rig {
         world.gravity = Vector::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = physics.dt;
         world.integration_parameters.num_solver_iterations = physics.solver_iterations;
+        world.integration_parameters.num_internal_pgs_iterations = physics.pgs_iterations;
         // Contacts are found once per step; a wide prediction distance creates them before a fast
         // leg (5–7 m/s, 5 cm per step) reaches the floor, which otherwise lets it sink 7 cm deep.
         world.integration_parameters.normalized_prediction_distance = physics.prediction_distance;
@@ -152,7 +178,7 @@ impl Rig {
         // The rest pose is placed relative to the root; forward kinematics then moves every link.
         let place = |p: Vector| root_pose.transform_point(p - root_origin);
         let (robot_filter, hooks) = if physics.self_collision {
-            (ROBOT | FLOOR, ActiveHooks::FILTER_CONTACT_PAIRS)
+            (ROBOT | FLOOR, ActiveHooks::FILTER_CONTACT_PAIRS | ActiveHooks::MODIFY_SOLVER_CONTACTS)
         } else {
             (FLOOR, ActiveHooks::empty())
         };

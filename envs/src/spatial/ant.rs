@@ -205,20 +205,7 @@ impl MoEnv for Ant {
 }
 
 #[cfg(test)]
-impl super::sanity::Probe for Ant {
-    fn rig(&self) -> &Rig {
-        &self.rig
-    }
-    fn rig_mut(&mut self) -> &mut Rig {
-        &mut self.rig
-    }
-    fn links(&self) -> &[Link] {
-        &self.links
-    }
-    fn steps(&self) -> usize {
-        self.steps
-    }
-}
+super::sanity::impl_probe!(Ant);
 
 #[cfg(test)]
 mod tests {

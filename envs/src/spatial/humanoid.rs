@@ -380,20 +380,7 @@ impl MoEnv for Humanoid {
 }
 
 #[cfg(test)]
-impl super::sanity::Probe for Humanoid {
-    fn rig(&self) -> &Rig {
-        &self.rig
-    }
-    fn rig_mut(&mut self) -> &mut Rig {
-        &mut self.rig
-    }
-    fn links(&self) -> &[Link] {
-        &self.links
-    }
-    fn steps(&self) -> usize {
-        self.steps
-    }
-}
+super::sanity::impl_probe!(Humanoid);
 
 #[cfg(test)]
 mod tests {

@@ -22,6 +22,28 @@ pub(crate) trait Probe: MoEnv {
     fn steps(&self) -> usize;
 }
 
+/// Implements [`Probe`] for a robot with fields `rig`, `links` and `steps`; invoked in the robot's own
+/// module, where those private fields are visible.
+macro_rules! impl_probe {
+    ($robot:ty) => {
+        impl $crate::spatial::sanity::Probe for $robot {
+            fn rig(&self) -> &Rig {
+                &self.rig
+            }
+            fn rig_mut(&mut self) -> &mut Rig {
+                &mut self.rig
+            }
+            fn links(&self) -> &[Link] {
+                &self.links
+            }
+            fn steps(&self) -> usize {
+                self.steps
+            }
+        }
+    };
+}
+pub(crate) use impl_probe;
+
 /// Bounds every run must respect.
 struct Bounds {
     /// Deepest allowed floor penetration of any collider (m, negative).

@@ -10,11 +10,12 @@ const CLAMP: f32 = 7.905_311;
 /// monic `Q` of degree 3, on inputs clamped to ±7.905311. Its maximum absolute error against the exact
 /// tanh is 5.4e-7 (< 1e-6), and its value never exceeds 1 in magnitude, both checked over every f32
 /// in `[2⁻¹², 7.905311]` and a sample below (`runtime/tests/tanh.rs`; the function is exactly odd,
-/// and constant past the clamp). One clamp, 11 multiply-adds and one division: 28 instructions per value on a Cortex-M4F,
-/// against ~120 for `libm::tanhf` and 42 for the 13/6 approximation of Eigen.
+/// and constant past the clamp). One clamp, 11 multiply-adds and one division: 28 instructions per
+/// value on a Cortex-M4F, against ~120 for `libm::tanhf` and 42 for the 13/6 approximation of Eigen.
 ///
 /// The coefficients were fitted by a linearised (Loeb–Lawson) minimax iteration in f64, scaled so
-/// that `Q` is monic, rounded to f32; `runtime/tests/tanh.rs` checks the rounded ones.
+/// that `Q` is monic, rounded to f32 (`runtime/tools/fit_tanh.py` reproduces them);
+/// `runtime/tests/tanh.rs` checks the rounded ones.
 ///
 /// ```
 /// assert!((pgmorl_runtime::activation::tanh(0.5) - 0.5f32.tanh()).abs() < 1e-6);

@@ -4,8 +4,8 @@
 //! Why assembly: one block of eight output rows is `n` columns of eight weights. The portable kernel
 //! (`mlp::block`) compiles to one `VLDR` and one `VMLA` per multiply-add, because LLVM does not merge
 //! loads into multi-register `VLDM`s; here each column is one `VLDM` of eight weights and eight `VMLA`s,
-//! and each run of eight inputs is one `VLDM` too: ≈ 1.15 instructions per multiply-add instead of
-//! ≈ 2.8 (BENCHMARKS.md, issue 3).
+//! and each run of eight inputs is one `VLDM` too: 1.37 instructions per multiply-add for the Ant's
+//! 27→64→64→8 products, per-block set-up included, instead of 2.74 (BENCHMARKS.md, issue 3).
 //!
 //! Same numbers as the portable kernel, bit for bit: `VMLA.F32` rounds the product, then the sum
 //! (it is not fused), the sums start at +0 and run over the inputs in order, and the bias is added

@@ -22,13 +22,13 @@ fn main() {
     println!("cargo:rerun-if-env-changed=PGMORL_FAMILY_FILE");
     println!("cargo:rerun-if-env-changed=PGMORL_TRACE");
 
-    let (mut trained_bytes, trained_trace) = trained(&dir);
+    let (trained_bytes, trained_trace) = trained(&dir);
     println!("cargo:rerun-if-changed={}", trained_trace.display());
     let mut sizes = String::new();
     let mut record = 0;
     let mut obs_dim = 0;
     for (name, bytes, trace) in [
-        ("trained", trained_bytes.clone(), trained_trace.as_path()),
+        ("trained", trained_bytes, trained_trace.as_path()),
         ("synthetic", synthetic_file(), Path::new(SYNTHETIC_TRACE)),
     ] {
         let (record_len, dim) = check(&bytes);
@@ -40,16 +40,16 @@ fn main() {
         writeln!(sizes, "pub const {upper}_STEPS: usize = {};", trace.len()).unwrap();
         let bytes_of_trace: Vec<u8> = trace.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
         fs::write(out.join(format!("trace_{name}.bin")), bytes_of_trace).unwrap();
-        if name == "synthetic" {
-            fs::write(out.join("synthetic.pgmf"), &bytes).unwrap();
-        }
+        fs::write(out.join(format!("{name}.pgmf")), &bytes).unwrap();
     }
     if env::var_os("CARGO_FEATURE_CORRUPT_FILE").is_some() {
-        // One flipped bit in the middle of the parameters: only the checksum can catch it.
-        let at = trained_bytes.len() / 2;
-        trained_bytes[at] ^= 0x04;
+        // One flipped bit in the middle of the trained file's parameters: only the checksum can catch it.
+        let path = out.join("trained.pgmf");
+        let mut bytes = fs::read(&path).unwrap();
+        let at = bytes.len() / 2;
+        bytes[at] ^= 0x04;
+        fs::write(path, bytes).unwrap();
     }
-    fs::write(out.join("trained.pgmf"), &trained_bytes).unwrap();
     writeln!(sizes, "pub const CONTROLLER_RECORD_LEN: usize = {record};").unwrap();
     writeln!(sizes, "pub const MAX_OBS_DIM: usize = {obs_dim};").unwrap();
 

@@ -4,8 +4,8 @@
 //! Why assembly: one block of eight output rows is `n` columns of eight weights. The portable kernel
 //! (`mlp::block`) compiles to one `VLDR` and one `VMLA` per multiply-add, because LLVM does not merge
 //! loads into multi-register `VLDM`s; here each column is one `VLDM` of eight weights and eight `VMLA`s,
-//! and each run of eight inputs is one `VLDM` too: 1.37 instructions per multiply-add for the Ant's
-//! 27→64→64→8 products, per-block set-up included, instead of 2.74 (BENCHMARKS.md, issue 3).
+//! and each run of eight inputs is one `VLDM` too: 1.36 instructions per multiply-add for the Ant's
+//! 27→64→64→8 products, per-block set-up included, instead of 2.73 (BENCHMARKS.md, issue 3).
 //!
 //! Same numbers as the portable kernel, bit for bit: `VMLA.F32` rounds the product, then the sum
 //! (it is not fused), the sums start at +0 and run over the inputs in order, and the bias is added
@@ -140,5 +140,20 @@ block_kernel!(
     block1, 1, "s8", "s0",
     "s0" "s8"
 );
+
+/// `out = W·x + b` for one block of `rows` (1 to [`BLOCK`]) rows: the kernel of that width.
+#[inline(always)]
+pub(crate) fn block(rows: usize, w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
+    match rows {
+        1 => block1(w, x, bias, out),
+        2 => block2(w, x, bias, out),
+        3 => block3(w, x, bias, out),
+        4 => block4(w, x, bias, out),
+        5 => block5(w, x, bias, out),
+        6 => block6(w, x, bias, out),
+        7 => block7(w, x, bias, out),
+        _ => block8(w, x, bias, out),
+    }
+}
 
 const _: () = assert!(BLOCK == 8, "the kernels' register allocation assumes blocks of at most 8 rows");

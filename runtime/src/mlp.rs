@@ -47,52 +47,41 @@ fn dense(params: &[f32], n: usize, k: usize, x: &[f32], y: &mut [f32]) {
     let (weights, bias) = params.split_at(n * k);
     let full = k / BLOCK;
     for ((w, b), out) in weights.chunks_exact(BLOCK * n).zip(bias.chunks_exact(BLOCK)).zip(y.chunks_exact_mut(BLOCK)) {
-        full_block(w, x, b, out);
+        kernel(BLOCK, w, x, b, out);
     }
     let start = full * BLOCK;
-    let (w, b, out) = (&weights[start * n..], &bias[start..k], &mut y[start..k]);
-    // The partial last block gets its own width as a constant, so it is as tight as the full ones.
-    #[cfg(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"))]
-    {
-        use crate::kernel_arm as arm;
-        match k - start {
-            0 => {}
-            1 => arm::block1(w, x, b, out),
-            2 => arm::block2(w, x, b, out),
-            3 => arm::block3(w, x, b, out),
-            4 => arm::block4(w, x, b, out),
-            5 => arm::block5(w, x, b, out),
-            6 => arm::block6(w, x, b, out),
-            _ => arm::block7(w, x, b, out),
-        }
+    if start < k {
+        kernel(k - start, &weights[start * n..], x, &bias[start..k], &mut y[start..k]);
     }
-    #[cfg(not(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf")))]
-    match k - start {
-        0 => {}
+}
+
+// The kernel of `dense`: the assembly one on Arm cores with a VFP unit (same numbers, bit for bit; see
+// `kernel_arm`), the portable one elsewhere.
+#[cfg(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"))]
+use crate::kernel_arm::block as kernel;
+#[cfg(not(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf")))]
+use portable_block as kernel;
+
+/// `out = W·x + b` for one block of `rows` (1 to [`BLOCK`]) rows, with the portable kernel of that
+/// width: each gets its width as a constant, so a partial last block is as tight as the full ones.
+#[cfg_attr(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"), allow(dead_code))]
+#[inline(always)]
+fn portable_block(rows: usize, w: &[f32], x: &[f32], b: &[f32], out: &mut [f32]) {
+    match rows {
         1 => block::<1>(w, x, b, out),
         2 => block::<2>(w, x, b, out),
         3 => block::<3>(w, x, b, out),
         4 => block::<4>(w, x, b, out),
         5 => block::<5>(w, x, b, out),
         6 => block::<6>(w, x, b, out),
-        _ => block::<7>(w, x, b, out),
+        7 => block::<7>(w, x, b, out),
+        _ => block::<BLOCK>(w, x, b, out),
     }
-}
-
-/// One full block of [`BLOCK`] rows: the assembly kernel on Arm cores with a VFP unit (same numbers,
-/// bit for bit; see `kernel_arm`), the portable one elsewhere.
-#[inline(always)]
-fn full_block(w: &[f32], x: &[f32], b: &[f32], out: &mut [f32]) {
-    #[cfg(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"))]
-    crate::kernel_arm::block8(w, x, b, out);
-    #[cfg(not(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf")))]
-    block::<BLOCK>(w, x, b, out);
 }
 
 /// `out = W·x + b` for one block of `R` rows: `w` is `n` columns of `R` weights, one per input
 /// (an R × n column-major matrix), accumulated column by column with nalgebra's `axpy` into `R`
 /// sums that stay in registers.
-// Unused where the assembly kernels replace it.
 #[cfg_attr(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"), allow(dead_code))]
 #[inline(always)]
 fn block<const R: usize>(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
@@ -278,37 +267,40 @@ pub fn act_blend<const W: usize>(
     for r in records {
         check_len(r.len(), record_len, Error::ParamCount)?;
     }
-    let clip = shape.obs_clip;
     let Scratch { input, bufs, term } = scratch;
-    // A non-finite observation is an error before anything is computed from it; `input` is scratch.
+    let input = &mut input[..obs_dim];
     if let ([record], [c]) = (records, coords)
         && *c == 1.0
     {
         // One record at full weight (cached mode, or an anchor): its statistics as they are, which is
-        // what `blend_value` gives bit for bit (1·v = v), without the blending loop.
-        let (mean, inv_std) = record[..2 * obs_dim].split_at(obs_dim);
-        for (i, (((x, &o), &mu), &s)) in input[..obs_dim].iter_mut().zip(obs).zip(mean).zip(inv_std).enumerate() {
-            if !o.is_finite() {
-                return Err(Error::NonFiniteObservation { index: i });
-            }
-            *x = ((o - mu) * s).clamp(-clip, clip);
-        }
+        // what `blend_value` gives bit for bit (1·v = v). Decided once, outside the loop: a test per
+        // element costs the cached Ant `act` 300 instructions on the Cortex-M4F.
+        normalise(obs, input, shape.obs_clip, |i| (record[i], record[obs_dim + i]))?;
     } else {
-        for (i, (x, &o)) in input[..obs_dim].iter_mut().zip(obs).enumerate() {
-            if !o.is_finite() {
-                return Err(Error::NonFiniteObservation { index: i });
-            }
-            let mean = blend_value(records, coords, i);
-            let inv_std = blend_value(records, coords, obs_dim + i);
-            *x = ((o - mean) * inv_std).clamp(-clip, clip);
-        }
+        normalise(obs, input, shape.obs_clip, |i| {
+            (blend_value(records, coords, i), blend_value(records, coords, obs_dim + i))
+        })?;
     }
     let mut params: [&[f32]; pgmorl_format::MAX_OBJECTIVES] = [&[]; pgmorl_format::MAX_OBJECTIVES];
     for (p, r) in params.iter_mut().zip(records) {
         *p = &r[2 * obs_dim..];
     }
-    run(arch, &params[..records.len()], coords, &input[..obs_dim], action, bufs, term);
+    run(arch, &params[..records.len()], coords, input, action, bufs, term);
     scale_action(shape, action);
+    Ok(())
+}
+
+/// `input = clamp((obs − mean) · inv_std, ±clip)` with `stats(i) = (mean, inv_std)` of observation `i`;
+/// a non-finite observation is an error before anything is computed from it (`input` is scratch).
+#[inline(always)]
+fn normalise(obs: &[f32], input: &mut [f32], clip: f32, stats: impl Fn(usize) -> (f32, f32)) -> Result<(), Error> {
+    for (i, (x, &o)) in input.iter_mut().zip(obs).enumerate() {
+        if !o.is_finite() {
+            return Err(Error::NonFiniteObservation { index: i });
+        }
+        let (mean, inv_std) = stats(i);
+        *x = ((o - mean) * inv_std).clamp(-clip, clip);
+    }
     Ok(())
 }
 

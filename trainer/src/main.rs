@@ -186,7 +186,7 @@ fn main() -> Result<()> {
         }
         Command::Export { env, families, out, pareto } => {
             let spec = make_env(&env).with_context(|| format!("--env {env}"))?.spec().clone();
-            let mut loaded: Vec<Vec<(Policy, mopg::Report, Weight)>> = Vec::new();
+            let mut loaded: Vec<Vec<(PathBuf, Policy, mopg::Report, Weight)>> = Vec::new();
             for family in &families {
                 let mut members = Vec::new();
                 for dir in family.split(',').map(str::trim).filter(|d| !d.is_empty()) {
@@ -204,37 +204,29 @@ fn main() -> Result<()> {
                             dir.display()
                         );
                     }
-                    members.push((policy, report, weight));
+                    members.push((dir, policy, report, weight));
                 }
                 if members.is_empty() {
                     bail!("--family {family:?} names no policy directory");
                 }
                 loaded.push(members);
             }
-            let all: Vec<&[f64]> = loaded.iter().flatten().map(|(_, r, _)| r.objectives_after.as_slice()).collect();
-            let keep = |objectives: &[f64]| !pareto || !all.iter().any(|o| metrics::dominates(o, objectives));
-            for (f, family) in families.iter().enumerate() {
-                for (dir, (_, report, _)) in family.split(',').map(str::trim).filter(|d| !d.is_empty()).zip(&loaded[f])
-                {
-                    if !keep(&report.objectives_after) {
-                        println!("dropped {dir}: dominated (objectives {:?})", report.objectives_after);
+            let all: Vec<&[f64]> = loaded.iter().flatten().map(|(_, _, r, _)| r.objectives_after.as_slice()).collect();
+            let mut anchors: Vec<Vec<export::Anchor<'_>>> = Vec::new();
+            for family in &loaded {
+                let mut kept = Vec::new();
+                for (dir, policy, report, weight) in family {
+                    let objectives = report.objectives_after.as_slice();
+                    if pareto && all.iter().any(|o| metrics::dominates(o, objectives)) {
+                        println!("dropped {}: dominated (objectives {objectives:?})", dir.display());
+                    } else {
+                        kept.push(export::Anchor { policy, objectives, weight });
                     }
                 }
+                if !kept.is_empty() {
+                    anchors.push(kept);
+                }
             }
-            let anchors: Vec<Vec<export::Anchor<'_>>> = loaded
-                .iter()
-                .map(|f| {
-                    f.iter()
-                        .filter(|(_, report, _)| keep(&report.objectives_after))
-                        .map(|(policy, report, weight)| export::Anchor {
-                            policy,
-                            objectives: &report.objectives_after,
-                            weight,
-                        })
-                        .collect::<Vec<_>>()
-                })
-                .filter(|f| !f.is_empty())
-                .collect();
             let kept: Vec<&[f64]> = anchors.iter().flatten().map(|a| a.objectives).collect();
             let origin = vec![0.0; spec.num_objectives];
             println!(

@@ -111,9 +111,17 @@ impl Sim {
         }
 
         let mut world = PhysicsWorld::new();
+        // A robot has at most 20 colliders: the broad-phase tree's quality never matters, and its
+        // incremental re-optimisation cost 5% of a HalfCheetah step. Same pairs either way.
+        world.broad_phase = BroadPhaseBvh::with_optimization_strategy(BvhOptimizationStrategy::None);
         world.gravity = if model.gravity { Vector::new(0.0, -9.81) } else { Vector::ZERO };
         world.integration_parameters.dt = model.dt;
         world.integration_parameters.num_solver_iterations = model.solver_iterations;
+        // Rapier's default CCD sweeps every fast body against the floor after each step. Against a
+        // 10 km thick floor with speculative contacts it changes nothing measurable (HalfCheetah
+        // bang-bang, 100k steps: max depth 0.12–0.13 m without, 0.13–0.17 m with; 0.6 % of steps
+        // deeper than 4 cm either way) and cost 4 % of a HalfCheetah step.
+        world.integration_parameters.max_ccd_substeps = 0;
         let robot_groups = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
         if let Some(friction) = model.floor_friction {
             let floor = world.insert_body(RigidBodyBuilder::fixed());

@@ -157,6 +157,9 @@ impl Rig {
     /// Builds the robot with its root at `root_pose` (the pose of link 0's origin).
     pub(crate) fn build(links: &[Link], physics: Physics, root_pose: Pose) -> Result<Self, BuildError> {
         let mut world = PhysicsWorld::new();
+        // A robot has at most 20 colliders: the broad-phase tree's quality never matters, and its
+        // incremental re-optimisation cost 5% of a HalfCheetah step. Same pairs either way.
+        world.broad_phase = BroadPhaseBvh::with_optimization_strategy(BvhOptimizationStrategy::None);
         world.gravity = Vector::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = physics.dt;
         world.integration_parameters.num_solver_iterations = physics.solver_iterations;

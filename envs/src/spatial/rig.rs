@@ -86,18 +86,20 @@ pub(crate) struct Physics {
     pub self_collision: bool,
 }
 
-/// Separation (m) beyond which a robot–robot solver contact is dropped. The contacts are recomputed
-/// every physics step, and a speculative contact at separation `d` only pushes when the two bodies
-/// close faster than `d / dt`: 0.05 m at the Humanoid's dt 0.003 s is 16.7 m/s, above every body
-/// speed measured under random and bang-bang actions (11 m/s). The 0.1 m prediction distance is kept
-/// for the floor, where fast feet need it; between limbs it only made inactive constraints (5 of the
-/// 6 self-contacts per step under random actions), each costing a multibody mass-matrix solve.
+/// Separation (m) beyond which a solver contact of a self-colliding robot (the Humanoid) is dropped,
+/// robot–robot and robot–floor alike. The contacts are recomputed every physics step, and a speculative
+/// contact at separation `d` only pushes when the two bodies close faster than `d / dt`: 0.05 m at the
+/// Humanoid's dt 0.003 s is 16.7 m/s, above every body speed measured under random and bang-bang actions
+/// (11 m/s), so the dropped constraints are ones that could not act (the 100k-step stress runs give the
+/// same figures to the last digit with and without the cut). Each cost a multibody mass-matrix solve: 5
+/// of the 6 self-contacts per step, and the floor contacts of limbs hanging above it. The Ant (dt 0.01 s,
+/// feet up to 15 m/s) keeps the whole 0.1 m prediction distance.
 const SELF_CONTACT_REACH: f32 = 0.05;
 
 /// Contact filter for self-collisions: MuJoCo never lets a body touch its parent body. Rapier's own
 /// parent/child rule cannot see across the massless links of multi-hinge bodies, so the excluded
-/// pairs are listed here, by rigid-body handle. It also drops robot–robot contacts farther apart
-/// than [`SELF_CONTACT_REACH`].
+/// pairs are listed here, by rigid-body handle. It also drops contacts farther apart than
+/// [`SELF_CONTACT_REACH`].
 struct SelfCollision {
     /// `(handle index, handle index)` of each excluded body pair, smaller index first, sorted.
     excluded: Vec<(u32, u32)>,
@@ -115,11 +117,6 @@ impl PhysicsHooks for SelfCollision {
     }
 
     fn modify_solver_contacts(&self, c: &mut ContactModificationContext) {
-        // Robot–floor pairs (the floor body is fixed) keep every contact.
-        let dynamic = |h: Option<RigidBodyHandle>| h.and_then(|h| c.bodies.get(h)).is_some_and(|rb| rb.is_dynamic());
-        if !(dynamic(c.rigid_body1) && dynamic(c.rigid_body2)) {
-            return;
-        }
         if let ModifiableContacts::Rigid(m) = &mut c.contacts {
             m.solver_contacts.retain(|sc| sc.dist <= SELF_CONTACT_REACH);
         }

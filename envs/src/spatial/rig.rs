@@ -94,12 +94,12 @@ pub(crate) struct Physics {
 /// same figures to the last digit with and without the cut). Each cost a multibody mass-matrix solve: 5
 /// of the 6 self-contacts per step, and the floor contacts of limbs hanging above it. The Ant (dt 0.01 s,
 /// feet up to 15 m/s) keeps the whole 0.1 m prediction distance.
-const SELF_CONTACT_REACH: f32 = 0.05;
+const CONTACT_REACH: f32 = 0.05;
 
 /// Contact filter for self-collisions: MuJoCo never lets a body touch its parent body. Rapier's own
 /// parent/child rule cannot see across the massless links of multi-hinge bodies, so the excluded
 /// pairs are listed here, by rigid-body handle. It also drops contacts farther apart than
-/// [`SELF_CONTACT_REACH`].
+/// [`CONTACT_REACH`].
 struct SelfCollision {
     /// `(handle index, handle index)` of each excluded body pair, smaller index first, sorted.
     excluded: Vec<(u32, u32)>,
@@ -118,7 +118,7 @@ impl PhysicsHooks for SelfCollision {
 
     fn modify_solver_contacts(&self, c: &mut ContactModificationContext) {
         if let ModifiableContacts::Rigid(m) = &mut c.contacts {
-            m.solver_contacts.retain(|sc| sc.dist <= SELF_CONTACT_REACH);
+            m.solver_contacts.retain(|sc| sc.dist <= CONTACT_REACH);
         }
     }
 }

@@ -11,18 +11,26 @@ use crate::metrics::dominates;
 #[derive(Debug, Clone)]
 pub struct Archive<T> {
     floor: f64,
+    /// Per-objective floors, when given (they replace `floor`).
+    floors: Option<Vec<f64>>,
     entries: Vec<(Vec<f64>, T)>,
 }
 
 impl<T> Archive<T> {
     /// An empty archive admitting points whose objectives are all ≥ `floor`.
     pub fn new(floor: f64) -> Self {
-        Self { floor, entries: Vec::new() }
+        Self { floor, floors: None, entries: Vec::new() }
+    }
+
+    /// An empty archive admitting points whose objective j is ≥ `floors[j]` (a reference point).
+    pub fn with_floors(floors: Vec<f64>) -> Self {
+        Self { floor: f64::NEG_INFINITY, floors: Some(floors), entries: Vec::new() }
     }
 
     /// Offers a point; returns whether it was admitted.
     pub fn insert(&mut self, objectives: Vec<f64>, item: T) -> bool {
-        if objectives.iter().any(|&f| !f.is_finite() || f < self.floor) {
+        let floor = |j: usize| self.floors.as_ref().map_or(self.floor, |f| f.get(j).copied().unwrap_or(f64::INFINITY));
+        if objectives.iter().enumerate().any(|(j, &f)| !f.is_finite() || f < floor(j)) {
             return false;
         }
         if self.entries.iter().any(|(o, _)| dominates(o, &objectives)) {
@@ -70,6 +78,10 @@ mod tests {
         assert!(ep.insert(vec![2.0, 2.0], "dominates all"));
         assert_eq!(ep.entries().iter().map(|e| e.1).collect::<Vec<_>>(), vec!["dominates all"]);
         assert!(!ep.insert(vec![f64::NAN, 5.0], "nan"));
+        let mut ep = Archive::with_floors(vec![-1.0, 2.0]);
+        assert!(!ep.insert(vec![0.0, 1.0], "below the second floor"));
+        assert!(ep.insert(vec![-0.5, 2.0], "on the floors"));
+        assert!(!ep.insert(vec![0.0, 3.0, 1.0], "too many objectives"));
     }
 
     #[test]

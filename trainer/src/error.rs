@@ -87,6 +87,33 @@ pub enum TrainerError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A point set is malformed for a Pareto metric.
+    #[error(transparent)]
+    Metrics(#[from] crate::metrics::MetricsError),
+    /// The budget does not cover the warm-up.
+    #[error(
+        "budget of {budget} env steps is less than the warm-up's {warmup} (warm-up weights × warmup_iterations × num_steps × num_envs); raise --budget or shrink the warm-up"
+    )]
+    Budget {
+        /// The budget.
+        budget: u64,
+        /// What the warm-up needs.
+        warmup: u64,
+    },
+    /// The run directory already holds a run.
+    #[error("{path} already holds a run (checkpoint.json); continue it with --resume {path}, or choose another --out", path = path.display())]
+    RunExists {
+        /// The directory.
+        path: PathBuf,
+    },
+    /// A run directory is unusable; the message says why.
+    #[error("run {path}: {reason}", path = path.display())]
+    BadRun {
+        /// The directory.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// Training diverged (a non-finite loss or parameter).
     #[error("training diverged at iteration {iteration}: {what} is not finite")]
     Diverged {

@@ -12,13 +12,20 @@
 //! * [`archive`]: the external Pareto archive EP;
 //! * [`population`]: the population as performance buffers;
 //! * [`predict`]: the hyperbolic improvement-prediction model (Eq. 4), fitted to the RL history;
-//! * [`select`]: prediction-guided greedy task selection (Algorithm 3).
+//! * [`select`]: prediction-guided greedy task selection (Algorithm 3);
+//! * [`history`]: the RL history record R the predictions are fitted to.
+//!
+//! The loop itself (Algorithm 1) and the paper's baselines: [`evolution`] ([`evolution::Trainer`]),
+//! its tasks run through an [`executor::Executor`], its state in a run directory ([`run_dir`]).
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod archive;
 mod error;
+pub mod evolution;
+pub mod executor;
 pub mod export;
+pub mod history;
 pub mod metrics;
 pub mod mopg;
 pub mod normalise;
@@ -26,6 +33,7 @@ pub mod policy;
 pub mod population;
 pub mod predict;
 mod rng;
+pub mod run_dir;
 pub mod select;
 pub mod testing;
 mod weight;

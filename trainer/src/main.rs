@@ -21,6 +21,74 @@ use pgmorl_trainer::policy::MAX_WIDTH;
 use pgmorl_trainer::testing::PointMass;
 use pgmorl_trainer::{Policy, Weight, export, metrics};
 
+mod train_cli;
+
+/// `pgmorl metrics`: HV and SP of the points of a CSV file.
+fn metrics_of_file(path: &std::path::Path, reference: Option<&str>, columns: Option<&str>) -> Result<()> {
+    let text = if path.as_os_str() == "-" {
+        std::io::read_to_string(std::io::stdin()).context("reading standard input")?
+    } else {
+        std::fs::read_to_string(path).map_err(|e| usage(format!("reading {}: {e}", path.display())))?
+    };
+    let parse_list = |s: &str, what: &str| -> Result<Vec<f64>> {
+        s.split(',')
+            .map(|v| v.trim().parse::<f64>().map_err(|_| usage(format!("{what}: {v:?} is not a number"))))
+            .collect()
+    };
+    let columns: Option<Vec<usize>> = columns
+        .map(|c| {
+            c.split(',')
+                .map(|v| {
+                    v.trim().parse::<usize>().map_err(|_| usage(format!("--columns: {v:?} is not a column index")))
+                })
+                .collect::<Result<Vec<_>>>()
+        })
+        .transpose()?;
+    let mut points: Vec<Vec<f64>> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let Ok(row) = parse_list(line, "") else {
+            if points.is_empty() {
+                continue; // a header line
+            }
+            return Err(usage(format!("{} line {}: not a row of numbers: {line:?}", path.display(), i + 1)));
+        };
+        let row = match &columns {
+            Some(c) => c
+                .iter()
+                .map(|&k| {
+                    row.get(k).copied().ok_or_else(|| {
+                        usage(format!("{} line {}: no column {k} (the row has {})", path.display(), i + 1, row.len()))
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?,
+            None => row,
+        };
+        points.push(row);
+    }
+    let Some(first) = points.first() else {
+        return Err(usage(format!("{}: no points", path.display())));
+    };
+    let m = first.len();
+    let reference = match reference {
+        Some(r) => parse_list(r, "--ref")?,
+        None => vec![0.0; m],
+    };
+    let hv = metrics::hypervolume(&points, &reference).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+    let front: Vec<&Vec<f64>> = metrics::nondominated(&points).into_iter().map(|i| &points[i]).collect();
+    let sp = metrics::sparsity(&front).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+    println!("points        {}", points.len());
+    println!("non-dominated {}", front.len());
+    println!("objectives    {m}");
+    println!("reference     {reference:?}");
+    println!("hypervolume   {hv:.6e}");
+    println!("sparsity      {sp:.6e}  (of the non-dominated points)");
+    Ok(())
+}
+
 #[derive(Parser)]
 #[command(name = "pgmorl", version, about = "PGMORL: prediction-guided multi-objective RL for robots")]
 struct Cli {
@@ -30,6 +98,53 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Find a Pareto set with PGMORL (or a baseline): warm-up, then generations of tasks chosen by
+    /// prediction-guided selection, until the budget of env steps is spent. Saves the run into
+    /// --out after every generation; Ctrl-C stops it, `--resume` continues it.
+    Train {
+        /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
+        #[arg(long, required_unless_present = "resume")]
+        env: Option<String>,
+        /// Task selection: pgmorl, ra, pfa (2 objectives), moead or random.
+        #[arg(long, default_value = "pgmorl")]
+        algo: String,
+        /// Seed of every random choice.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Run directory to create (layout: trainer/README.md).
+        #[arg(long, required_unless_present = "resume")]
+        out: Option<PathBuf>,
+        /// Training env steps of all tasks together (default: the reference code's real count).
+        #[arg(long)]
+        budget: Option<String>,
+        /// TOML file overriding any of the loop's settings (`[mopg]` for the PPO ones).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Continue the run in this directory from its last checkpoint.
+        #[arg(long, conflicts_with_all = ["env", "out", "budget", "config", "seed", "algo"])]
+        resume: Option<PathBuf>,
+        /// Worker threads for the tasks (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        workers: usize,
+        /// Stop (resumably) after the first generation that ends past this many minutes.
+        #[arg(long)]
+        time_limit: Option<f64>,
+        /// Stop (resumably) once this many generations are done in total (warm-up = generation 0).
+        #[arg(long)]
+        max_generations: Option<u64>,
+    },
+    /// Hypervolume and sparsity of a point set (CSV: one point per line, one column per objective;
+    /// a header line and `#` comments are skipped; objectives are maximised).
+    Metrics {
+        /// The CSV file (`-` for standard input).
+        points: PathBuf,
+        /// Reference point, comma-separated (default: the origin).
+        #[arg(long = "ref", allow_hyphen_values = true)]
+        reference: Option<String>,
+        /// Use only these columns, comma-separated 0-based indices (default: every column).
+        #[arg(long)]
+        columns: Option<String>,
+    },
     /// Train one policy for one weight with MOPG (multi-objective PPO).
     Mopg {
         /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
@@ -106,11 +221,61 @@ enum Command {
 }
 
 fn make_env(name: &str) -> Result<Box<dyn MoEnv>, EnvError> {
-    if name == "point-mass" { PointMass::boxed() } else { pgmorl_envs::make(name) }
+    match name {
+        "point-mass" => PointMass::boxed(),
+        "point-mass-3obj" => PointMass::boxed_three_objectives(),
+        _ => pgmorl_envs::make(name),
+    }
 }
 
-fn main() -> Result<()> {
-    match Cli::parse().command {
+/// An error in what the user asked for (exit status 2), as opposed to one while working (1).
+#[derive(Debug)]
+struct Usage(String);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Usage {}
+
+fn usage(msg: impl Into<String>) -> anyhow::Error {
+    anyhow::Error::new(Usage(msg.into()))
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            // One line: the context chain, outermost first.
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": "));
+            let is_usage = e.chain().any(|c| c.downcast_ref::<Usage>().is_some());
+            std::process::ExitCode::from(if is_usage { 2 } else { 1 })
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<std::process::ExitCode> {
+    match cli.command {
+        Command::Train { env, algo, seed, out, budget, config, resume, workers, time_limit, max_generations } => {
+            return train_cli::run(train_cli::Args {
+                env,
+                algo,
+                seed,
+                out,
+                budget,
+                config,
+                resume,
+                workers,
+                time_limit,
+                max_generations,
+            });
+        }
+        Command::Metrics { points, reference, columns } => {
+            metrics_of_file(&points, reference.as_deref(), columns.as_deref())?
+        }
         Command::Mopg {
             env,
             weight,
@@ -232,8 +397,8 @@ fn main() -> Result<()> {
             println!(
                 "set of {} policies: hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
                 kept.len(),
-                metrics::hypervolume(&kept, &origin),
-                metrics::sparsity(&kept)
+                metrics::hypervolume(&kept, &origin)?,
+                metrics::sparsity(&kept)?
             );
             let bytes = export::families_file(&env, spec.objective_names, &anchors)?;
             export::write_atomically(&out, &bytes).with_context(|| format!("--out {}", out.display()))?;
@@ -307,5 +472,5 @@ fn main() -> Result<()> {
             }
         }
     }
-    Ok(())
+    Ok(std::process::ExitCode::SUCCESS)
 }

@@ -250,22 +250,50 @@ pub fn run_with_progress(
     progress: &mut dyn FnMut(&IterationStats, usize),
 ) -> Result<Report, TrainerError> {
     config.validate()?;
+    check_dims(policy, weight, make_env()?.spec())?;
+    // F before, with the normaliser as handed in (the rollout's first observations update it).
+    let objectives_before = evaluate(policy, make_env, config.eval_episodes, seed)?;
+    let mut i = 0;
+    let stats = iterate(policy, weight, iterations, config, seed, None, make_env, &mut |s, _| {
+        progress(s, i);
+        i += 1;
+        Ok(true)
+    })?;
+    let objectives_after = if stats.is_empty() {
+        objectives_before.clone()
+    } else {
+        evaluate(policy, make_env, config.eval_episodes, seed)?
+    };
+    policy.meta_mut().objectives = Some(objectives_after.clone());
+    Ok(Report { weight: weight.as_slice().to_vec(), objectives_before, objectives_after, iterations: stats })
+}
+
+/// The MOPG iterations of one task without any evaluation: `iterations` PPO iterations of `policy`
+/// for `weight`, calling `after_iteration(stats, policy)` after each; the hook returns `Ok(false)`
+/// to stop early (e.g. on Ctrl-C) or an error to abort.
+///
+/// The learning rate decays with the *schedule index* of each iteration: `schedule_start + i` when
+/// given (PGMORL's global iteration, shared by every task of a generation), else the policy's own
+/// iteration count. Every random choice comes from `seed` and the policy's iteration count.
+#[allow(clippy::too_many_arguments)]
+pub fn iterate(
+    policy: &mut Policy,
+    weight: &Weight,
+    iterations: usize,
+    config: &MopgConfig,
+    seed: u64,
+    schedule_start: Option<u64>,
+    make_env: &EnvMaker,
+    after_iteration: &mut dyn FnMut(&IterationStats, &Policy) -> Result<bool, TrainerError>,
+) -> Result<Vec<IterationStats>, TrainerError> {
+    config.validate()?;
+    if iterations == 0 {
+        return Ok(Vec::new());
+    }
     // One intra-op thread: determinism, and parallelism comes from running tasks side by side.
     tch::set_num_threads(1);
     let envs = (0..config.num_envs).map(|_| make_env()).collect::<Result<Vec<_>, _>>()?;
     check_dims(policy, weight, envs[0].spec())?;
-    // F before, with the normaliser as handed in (the rollout's first observations update it).
-    let objectives_before = evaluate(policy, make_env, config.eval_episodes, seed)?;
-    if iterations == 0 {
-        policy.meta_mut().objectives = Some(objectives_before.clone());
-        let objectives_after = objectives_before.clone();
-        return Ok(Report {
-            weight: weight.as_slice().to_vec(),
-            objectives_before,
-            objectives_after,
-            iterations: vec![],
-        });
-    }
     let mut sampler = Sampler::new(policy, envs, config, mix(seed, STREAM_ENV, policy.meta().iteration))?;
     let start = policy.meta().iteration;
     let mut stats = Vec::with_capacity(iterations);
@@ -274,7 +302,8 @@ pub fn run_with_progress(
         let lr = if !config.lr_decay {
             config.lr
         } else if let Some(total) = config.total_iterations {
-            config.lr * (1.0 - (j as f64 / total as f64).min(1.0))
+            let k = schedule_start.map_or(j, |s| s + i as u64);
+            config.lr * (1.0 - (k as f64 / total as f64).min(1.0))
         } else {
             config.lr * (1.0 - (j - start) as f64 / iterations as f64)
         };
@@ -303,12 +332,13 @@ pub fn run_with_progress(
             action_loss: losses.action_loss,
             grad_norm: losses.grad_norm,
         };
-        progress(&s, i);
+        let go_on = after_iteration(&s, policy)?;
         stats.push(s);
+        if !go_on {
+            break;
+        }
     }
-    let objectives_after = evaluate(policy, make_env, config.eval_episodes, seed)?;
-    policy.meta_mut().objectives = Some(objectives_after.clone());
-    Ok(Report { weight: weight.as_slice().to_vec(), objectives_before, objectives_after, iterations: stats })
+    Ok(stats)
 }
 
 /// Runs every task for `iterations` iterations side by side, one thread each (tch at one intra-op
@@ -353,7 +383,18 @@ fn check_dims(policy: &Policy, weight: &Weight, spec: &pgmorl_envs::EnvSpec) -> 
 /// the frozen observation normaliser) of the undiscounted sum of raw rewards. Episode seeds come
 /// from `seed` alone, so F before and after a run are measured on the same episodes.
 pub fn evaluate(policy: &Policy, make_env: &EnvMaker, episodes: usize, seed: u64) -> Result<Vec<f64>, TrainerError> {
+    Ok(evaluate_counted(policy, make_env, episodes, seed)?.0)
+}
+
+/// [`evaluate`], also returning the number of environment steps the episodes took.
+pub fn evaluate_counted(
+    policy: &Policy,
+    make_env: &EnvMaker,
+    episodes: usize,
+    seed: u64,
+) -> Result<(Vec<f64>, u64), TrainerError> {
     let mut env = make_env()?;
+    let mut steps = 0u64;
     let spec = env.spec().clone();
     let record = policy.record()?;
     let shape = policy.shape(true);
@@ -366,6 +407,7 @@ pub fn evaluate(policy: &Policy, make_env: &EnvMaker, episodes: usize, seed: u64
         for _ in 0..spec.horizon.max(1) {
             pgmorl_runtime::mlp::act(&shape, &record, &obs, &mut action, &mut scratch)?;
             let step = env.step(&action)?;
+            steps += 1;
             for (t, r) in total.iter_mut().zip(&step.rewards) {
                 *t += f64::from(*r);
             }
@@ -375,7 +417,7 @@ pub fn evaluate(policy: &Policy, make_env: &EnvMaker, episodes: usize, seed: u64
             }
         }
     }
-    Ok(total.into_iter().map(|t| t / episodes.max(1) as f64).collect())
+    Ok((total.into_iter().map(|t| t / episodes.max(1) as f64).collect(), steps))
 }
 
 /// The initial-state seed of evaluation episode `episode` for a run seeded with `seed`.

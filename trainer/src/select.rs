@@ -3,7 +3,10 @@
 //! (α < 0 here means sparsity is penalised: we maximise `HV − sparsity_weight · S`, as the reference
 //! code does with `--sparsity`).
 
-use crate::metrics::{hypervolume, nondominated, sparsity};
+use crate::metrics::{
+    self, GapSum, MetricsError, Staircase, check_point, check_reference, contribution3, hypervolume_unchecked,
+    nondominated, sparsity_unchecked,
+};
 use crate::population::simplex_grid;
 
 /// A candidate task: a population member, a weight, and the objectives predicted after MOPG.
@@ -81,53 +84,277 @@ pub fn candidate_weights(last: &[f64], used: &[Vec<f64>], k: usize, grid_step: f
     out
 }
 
-/// The selection objective of a virtual archive: `HV(ND⁺) − sparsity_weight · S(ND⁺)` with ND⁺ the
-/// non-dominated points whose objectives are all ≥ the reference point.
-pub fn quality(points: &[Vec<f64>], reference: &[f64], sparsity_weight: f64) -> f64 {
-    let admissible: Vec<&Vec<f64>> = points.iter().filter(|p| p.iter().zip(reference).all(|(x, r)| x >= r)).collect();
-    let front: Vec<&Vec<f64>> = nondominated(&admissible).into_iter().map(|i| admissible[i]).collect();
-    hypervolume(&front, reference) - sparsity_weight * sparsity(&front)
+/// Whether every objective of `p` is at least the reference's: the points the selection counts.
+fn admissible(p: &[f64], reference: &[f64]) -> bool {
+    p.iter().zip(reference).all(|(x, r)| x >= r)
 }
 
-/// Algorithm 3: picks up to `n` candidates greedily, each maximising the quality of the virtual
-/// archive after its predicted offspring is added. Returns indices into `candidates`, in pick order;
-/// fewer than `n` when candidates run out. Ties keep the earlier candidate.
+/// The selection objective of a virtual archive: `HV(ND⁺) − sparsity_weight · S(ND⁺)` with ND⁺ the
+/// non-dominated points whose objectives are all ≥ the reference point (exact duplicates kept).
+///
+/// # Errors
+/// As [`hypervolume`](crate::metrics::hypervolume): an unusable reference point, a point of another
+/// length, a point with a non-finite objective.
+///
+/// ```
+/// use pgmorl_trainer::select::quality;
+/// let archive = [vec![2.0, 1.0], vec![1.0, 2.0], vec![0.5, 0.5]];
+/// // Hypervolume 3, sparsity (1 + 1) / 1 of the two non-dominated points.
+/// assert_eq!(quality(&archive, &[0.0, 0.0], 0.5)?, 3.0 - 0.5 * 2.0);
+/// # Ok::<(), pgmorl_trainer::metrics::MetricsError>(())
+/// ```
+pub fn quality<P: AsRef<[f64]>>(points: &[P], reference: &[f64], sparsity_weight: f64) -> Result<f64, MetricsError> {
+    check_reference(reference)?;
+    for (i, p) in points.iter().enumerate() {
+        check_point(i, p.as_ref(), reference.len())?;
+    }
+    let admitted: Vec<&[f64]> = points.iter().map(AsRef::as_ref).filter(|p| admissible(p, reference)).collect();
+    let front: Vec<&[f64]> = nondominated(&admitted).into_iter().map(|i| admitted[i]).collect();
+    Ok(front_quality(front.iter().copied(), reference, sparsity_weight).1)
+}
+
+/// `(HV, HV − sparsity_weight · S)` of a checked ND⁺ set.
+fn front_quality<'a>(
+    front: impl Iterator<Item = &'a [f64]> + Clone,
+    reference: &[f64],
+    sparsity_weight: f64,
+) -> (f64, f64) {
+    let hv = hypervolume_unchecked(front.clone(), reference, true);
+    (hv, hv - sparsity_weight * sparsity_unchecked(front, reference.len()))
+}
+
+/// Algorithm 3: picks up to `n` candidates greedily, each maximising the [`quality`] of the virtual
+/// archive (initially `archive`) after its predicted offspring is added; the pick's prediction then
+/// joins the virtual archive, which keeps its non-dominated points. Returns indices into
+/// `candidates`, in pick order; fewer than `n` when candidates run out. Ties keep the earlier
+/// candidate; candidates with a non-finite prediction are never picked.
+///
+/// For 2 and 3 objectives each candidate costs one O(n log n) sweep (its exclusive hypervolume) and
+/// an O(m n) pass (dominance and sparsity) over the virtual archive's n points. The picks are those of
+/// re-evaluating [`quality`] of the archive plus each candidate (tested); the values can differ from
+/// it in the last bits only, as `HV(S) + contribution` instead of `HV(S ∪ {p})`.
+///
+/// # Errors
+/// An unusable reference point; [`MetricsError::Ragged`] for an archive point or prediction of
+/// another length, [`MetricsError::NonFinite`] for an archive point with a non-finite objective.
+/// Indices count the archive first, then the candidates: candidate `i` is point `archive.len() + i`.
+///
+/// ```
+/// use pgmorl_trainer::select::{greedy, Candidate};
+/// let archive = vec![vec![10.0, 1.0], vec![1.0, 10.0]];
+/// let c = |p: f64, q: f64| Candidate { policy: 0, weight: vec![0.5, 0.5], predicted: vec![p, q] };
+/// let candidates = [c(10.5, 1.0), c(7.0, 7.0), c(f64::NAN, 9.0)];
+/// assert_eq!(greedy(3, &candidates, &archive, &[0.0, 0.0], 0.0)?, vec![1, 0]);
+/// # Ok::<(), pgmorl_trainer::metrics::MetricsError>(())
+/// ```
 pub fn greedy(
     n: usize,
     candidates: &[Candidate],
     archive: &[Vec<f64>],
     reference: &[f64],
     sparsity_weight: f64,
-) -> Vec<usize> {
-    let mut virtual_archive: Vec<Vec<f64>> = archive.to_vec();
-    let mut taken = vec![false; candidates.len()];
+) -> Result<Vec<usize>, MetricsError> {
+    check_reference(reference)?;
+    let m = reference.len();
+    for (i, p) in archive.iter().enumerate() {
+        check_point(i, p, m)?;
+    }
+    for (i, c) in candidates.iter().enumerate() {
+        if c.predicted.len() != m {
+            return Err(MetricsError::Ragged { index: archive.len() + i, len: c.predicted.len(), expected: m });
+        }
+    }
+    let mut open: Vec<bool> = candidates.iter().map(|c| c.predicted.iter().all(|v| v.is_finite())).collect();
+    // Only ND⁺ of the virtual archive matters, in the order the virtual archive has it.
+    let admitted: Vec<&[f64]> = archive.iter().map(Vec::as_slice).filter(|p| admissible(p, reference)).collect();
+    let mut front: Vec<f64> = nondominated(&admitted).into_iter().flat_map(|i| admitted[i].iter().copied()).collect();
     let mut picks = Vec::new();
+    let mut qualities = vec![f64::NAN; candidates.len()];
     for _ in 0..n {
+        let base = Front::new(&front, reference, sparsity_weight);
+        evaluate(&base, candidates, &open, &mut qualities);
         let mut best: Option<(usize, f64)> = None;
-        for (i, c) in candidates.iter().enumerate() {
-            if taken[i] {
-                continue;
-            }
-            virtual_archive.push(c.predicted.clone());
-            let q = quality(&virtual_archive, reference, sparsity_weight);
-            virtual_archive.pop();
-            if best.is_none_or(|(_, b)| q > b) {
+        for (i, &q) in qualities.iter().enumerate() {
+            if open[i] && best.is_none_or(|(_, b)| q > b) {
                 best = Some((i, q));
             }
         }
         let Some((i, _)) = best else { break };
-        taken[i] = true;
+        open[i] = false;
         picks.push(i);
-        virtual_archive.push(candidates[i].predicted.clone());
-        let keep = nondominated(&virtual_archive);
-        virtual_archive = keep.into_iter().map(|k| virtual_archive[k].clone()).collect();
+        let p = &candidates[i].predicted;
+        if admissible(p, reference) && !front.chunks_exact(m).any(|q| metrics::dominates(q, p)) {
+            front = front.chunks_exact(m).filter(|q| !metrics::dominates(p, q)).flatten().copied().collect();
+            front.extend_from_slice(p);
+        }
     }
-    picks
+    Ok(picks)
+}
+
+/// The qualities of the open candidates, on up to two threads (each candidate's value is a pure
+/// function of the front, so the result does not depend on how they are shared out).
+fn evaluate(front: &Front<'_>, candidates: &[Candidate], open: &[bool], qualities: &mut [f64]) {
+    let run = |range: std::ops::Range<usize>, out: &mut [f64]| {
+        let mut scratch = Scratch::default();
+        for (i, q) in range.zip(out) {
+            if open[i] {
+                *q = front.quality(&candidates[i].predicted, &mut scratch);
+            }
+        }
+    };
+    let threads = if candidates.len() >= 256 { 2 } else { 1 };
+    if threads == 1 {
+        run(0..candidates.len(), qualities);
+        return;
+    }
+    let half = candidates.len().div_ceil(2);
+    let (first, second) = qualities.split_at_mut(half);
+    std::thread::scope(|s| {
+        s.spawn(|| run(half..candidates.len(), second));
+        run(0..half, first);
+    });
+}
+
+/// A virtual archive's ND⁺ set with what every candidate's quality needs precomputed.
+struct Front<'a> {
+    /// The points, flat, `m` per point.
+    points: &'a [f64],
+    reference: &'a [f64],
+    sparsity_weight: f64,
+    hv: f64,
+    /// The quality of the set itself.
+    quality: f64,
+    /// Per objective, the values with their point's index, sorted.
+    columns: Vec<Vec<(f64, usize)>>,
+    /// m = 2: the staircase of the points, relative to the reference.
+    stair: Staircase,
+    /// m = 3: the points relative to the reference, sorted by the third objective descending.
+    sorted: Vec<[f64; 3]>,
+}
+
+/// Per-thread scratch space of [`Front::quality`].
+#[derive(Default)]
+struct Scratch {
+    /// Indices of the points the candidate dominates, and the same as a mask.
+    dominated: Vec<usize>,
+    mask: Vec<bool>,
+    stair: Staircase,
+}
+
+impl<'a> Front<'a> {
+    fn new(points: &'a [f64], reference: &'a [f64], sparsity_weight: f64) -> Self {
+        let m = reference.len();
+        let (hv, quality) = front_quality(points.chunks_exact(m), reference, sparsity_weight);
+        let mut front = Front {
+            points,
+            reference,
+            sparsity_weight,
+            hv,
+            quality,
+            columns: Vec::new(),
+            stair: Staircase::default(),
+            sorted: Vec::new(),
+        };
+        if m == 2 || m == 3 {
+            front.columns = (0..m)
+                .map(|j| {
+                    let mut c: Vec<(f64, usize)> = points.chunks_exact(m).enumerate().map(|(k, q)| (q[j], k)).collect();
+                    c.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    c
+                })
+                .collect();
+            let r = reference;
+            let above = points.chunks_exact(m).filter(|q| q.iter().zip(r).all(|(x, r)| x > r));
+            if m == 2 {
+                for q in above {
+                    front.stair.insert(q[0] - r[0], q[1] - r[1]);
+                }
+            } else {
+                front.sorted = above.map(|q| [q[0] - r[0], q[1] - r[1], q[2] - r[2]]).collect();
+                front.sorted.sort_unstable_by(|a, b| b[2].total_cmp(&a[2]));
+            }
+        }
+        front
+    }
+
+    /// The quality of the set plus `p` (finite, `m` objectives).
+    fn quality(&self, p: &[f64], scratch: &mut Scratch) -> f64 {
+        let (m, r) = (self.reference.len(), self.reference);
+        if !admissible(p, r) {
+            return self.quality;
+        }
+        let mut duplicate = false;
+        scratch.dominated.clear();
+        for (k, q) in self.points.chunks_exact(m).enumerate() {
+            let (ge, le) = q.iter().zip(p).fold((true, true), |(ge, le), (a, b)| (ge && a >= b, le && a <= b));
+            match (ge, le) {
+                (true, true) => duplicate = true,
+                (true, false) => return self.quality,
+                (false, true) => scratch.dominated.push(k),
+                (false, false) => {}
+            }
+        }
+        if m != 2 && m != 3 {
+            // The general method, on the same set in the same order as the straightforward way.
+            let dominated = &scratch.dominated;
+            let mut d = dominated.iter().peekable();
+            let kept = self.points.chunks_exact(m).enumerate().filter(|(k, _)| {
+                let drop = d.peek() == Some(&k);
+                if drop {
+                    d.next();
+                }
+                !drop
+            });
+            let front: Vec<&[f64]> = kept.map(|(_, q)| q).chain([p]).collect();
+            return front_quality(front.iter().copied(), r, self.sparsity_weight).1;
+        }
+        // What p adds to the hypervolume: nothing when it is weakly dominated or on the reference.
+        let added = if duplicate || p.iter().zip(r).any(|(x, r)| x <= r) {
+            0.0
+        } else if m == 2 {
+            self.stair.gain(p[0] - r[0], p[1] - r[1])
+        } else {
+            contribution3(&self.sorted, [p[0] - r[0], p[1] - r[1], p[2] - r[2]], &mut scratch.stair)
+        };
+        let n = self.points.len() / m - scratch.dominated.len() + 1;
+        let sparsity = if n < 2 {
+            0.0
+        } else {
+            // The columns of the new set, walked in order and summed as `sparsity` does.
+            scratch.mask.clear();
+            scratch.mask.resize(self.points.len() / m, false);
+            for &k in &scratch.dominated {
+                scratch.mask[k] = true;
+            }
+            let mut total = 0.0;
+            for (column, &v) in self.columns.iter().zip(p) {
+                let mut gaps = GapSum::default();
+                let mut placed = false;
+                for &(u, k) in column {
+                    if scratch.mask[k] {
+                        continue;
+                    }
+                    if !placed && u >= v {
+                        gaps.push(v);
+                        placed = true;
+                    }
+                    gaps.push(u);
+                }
+                if !placed {
+                    gaps.push(v);
+                }
+                total += gaps.sum;
+            }
+            total / (n - 1) as f64
+        };
+        (self.hv + added) - self.sparsity_weight * sparsity
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::metrics::tests::Stream;
 
     #[test]
     fn two_objective_candidates_fan_around_the_last_weight() {
@@ -150,27 +377,162 @@ mod tests {
     }
 
     #[test]
-    fn greedy_fills_the_gap_of_the_front_first() {
+    fn greedy_fills_the_gap_of_the_front_first() -> Result<(), MetricsError> {
         // The archive has the two ends of a front; a candidate predicted in the middle adds most.
         let archive = vec![vec![10.0, 1.0], vec![1.0, 10.0]];
         let c = |p: f64, q: f64| Candidate { policy: 0, weight: vec![0.5, 0.5], predicted: vec![p, q] };
         let candidates = vec![c(10.5, 1.0), c(7.0, 7.0), c(1.0, 10.2), c(6.9, 6.9)];
-        let picks = greedy(2, &candidates, &archive, &[0.0, 0.0], 0.0);
+        let picks = greedy(2, &candidates, &archive, &[0.0, 0.0], 0.0)?;
         assert_eq!(picks[0], 1);
         assert_eq!(picks.len(), 2);
         assert!(!picks.contains(&3) || picks[1] == 3);
         // With nothing left to pick the selection stops early.
-        assert_eq!(greedy(9, &candidates, &archive, &[0.0, 0.0], 0.0).len(), 4);
+        assert_eq!(greedy(9, &candidates, &archive, &[0.0, 0.0], 0.0)?.len(), 4);
+        Ok(())
     }
 
     #[test]
-    fn the_sparsity_term_prefers_even_spacing() {
+    fn the_sparsity_term_prefers_even_spacing() -> Result<(), MetricsError> {
         let archive = vec![vec![10.0, 0.0], vec![0.0, 10.0]];
         let c = |p: f64, q: f64| Candidate { policy: 0, weight: vec![0.5, 0.5], predicted: vec![p, q] };
         // Equal hypervolume gains, different spacing: with α > 0 the evenly spaced one wins.
         let candidates = vec![c(9.0, 10.0 / 9.0 * 1.0), c(5.0, 2.0)];
         let hv = |p: &Vec<f64>| quality(&[archive[0].clone(), archive[1].clone(), p.clone()], &[0.0, 0.0], 0.0);
-        assert!((hv(&candidates[0].predicted) - hv(&candidates[1].predicted)).abs() < 1e-9);
-        assert_eq!(greedy(1, &candidates, &archive, &[0.0, 0.0], 1.0), vec![1]);
+        assert!((hv(&candidates[0].predicted)? - hv(&candidates[1].predicted)?).abs() < 1e-9);
+        assert_eq!(greedy(1, &candidates, &archive, &[0.0, 0.0], 1.0)?, vec![1]);
+        Ok(())
+    }
+
+    /// Algorithm 3 the straightforward way: the full quality of the virtual archive plus each candidate.
+    fn greedy_reference(
+        n: usize,
+        candidates: &[Candidate],
+        archive: &[Vec<f64>],
+        reference: &[f64],
+        sparsity_weight: f64,
+    ) -> Result<Vec<usize>, MetricsError> {
+        let mut virtual_archive: Vec<Vec<f64>> = archive.to_vec();
+        let mut taken = vec![false; candidates.len()];
+        let mut picks = Vec::new();
+        for _ in 0..n {
+            let mut best: Option<(usize, f64)> = None;
+            for (i, c) in candidates.iter().enumerate() {
+                if taken[i] || !c.predicted.iter().all(|v| v.is_finite()) {
+                    continue;
+                }
+                virtual_archive.push(c.predicted.clone());
+                let q = quality(&virtual_archive, reference, sparsity_weight)?;
+                virtual_archive.pop();
+                if best.is_none_or(|(_, b)| q > b) {
+                    best = Some((i, q));
+                }
+            }
+            let Some((i, _)) = best else { break };
+            taken[i] = true;
+            picks.push(i);
+            virtual_archive.push(candidates[i].predicted.clone());
+            let keep = nondominated(&virtual_archive);
+            virtual_archive = keep.into_iter().map(|k| virtual_archive[k].clone()).collect();
+        }
+        Ok(picks)
+    }
+
+    #[test]
+    fn fast_greedy_picks_what_the_straightforward_one_picks() -> Result<(), MetricsError> {
+        let mut s = Stream(3);
+        for case in 0..1200 {
+            let m = [2, 3, 2, 3, 1, 4][case % 6];
+            let reference: Vec<f64> =
+                (0..m).map(|_| if s.next() < 0.5 { 0.0 } else { (4.0 * s.next() - 2.0).round() }).collect();
+            let size = s.below(if m == 4 { 12 } else { 40 });
+            let archive = s.awkward_set(m, size, &reference);
+            let size = 1 + s.below(30);
+            let mut predicted = s.awkward_set(m, size, &reference);
+            for p in predicted.iter_mut() {
+                match s.below(6) {
+                    // A copy of an archive point, or one that dominates it.
+                    0 if !archive.is_empty() => *p = archive[s.below(archive.len())].clone(),
+                    1 if !archive.is_empty() => {
+                        let q = &archive[s.below(archive.len())];
+                        let grid = q.iter().all(|v| v.fract() == 0.0);
+                        *p = q
+                            .iter()
+                            .map(|v| if s.next() < 0.5 { *v } else { v + if grid { 1.0 } else { s.next() } })
+                            .collect();
+                    }
+                    _ => {}
+                }
+            }
+            if s.next() < 0.2 {
+                predicted[0][m - 1] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][s.below(3)];
+            }
+            let candidates: Vec<Candidate> = predicted
+                .into_iter()
+                .map(|p| Candidate { policy: 0, weight: vec![1.0 / m as f64; m], predicted: p })
+                .collect();
+            let weight = [0.0, 1.0, 1e6][s.below(3)];
+            let picks = 1 + s.below(candidates.len() + 1);
+            let fast = greedy(picks, &candidates, &archive, &reference, weight)?;
+            let slow = greedy_reference(picks, &candidates, &archive, &reference, weight)?;
+            assert_eq!(fast, slow, "case {case}: m {m}, α {weight}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn greedy_on_a_larger_three_objective_front() -> Result<(), MetricsError> {
+        // Continuous values near one front, as in training: the picks agree over many rounds.
+        let mut s = Stream(5);
+        let archive = s.awkward_set(3, 150, &[0.0; 3]);
+        let candidates: Vec<Candidate> = (0..300)
+            .map(|_| {
+                let q = &archive[s.below(archive.len())];
+                let predicted = q.iter().map(|v| v + 0.6 * s.next() - 0.2).collect();
+                Candidate { policy: 0, weight: vec![1.0 / 3.0; 3], predicted }
+            })
+            .collect();
+        for weight in [0.0, 1.0, 1e6] {
+            let fast = greedy(15, &candidates, &archive, &[0.0; 3], weight)?;
+            assert_eq!(fast, greedy_reference(15, &candidates, &archive, &[0.0; 3], weight)?, "α {weight}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn selection_rejects_bad_input() {
+        let c = |p: Vec<f64>| Candidate { policy: 0, weight: vec![0.5, 0.5], predicted: p };
+        let archive = vec![vec![1.0, 2.0], vec![2.0, 1.0]];
+        let good = [c(vec![1.5, 1.5])];
+        assert_eq!(greedy(1, &good, &archive, &[], 0.0), Err(MetricsError::NoObjectives));
+        assert_eq!(greedy(1, &good, &archive, &[0.0, f64::NAN], 0.0), Err(MetricsError::NonFiniteReference));
+        let ragged = [vec![1.0, 2.0], vec![2.0]];
+        assert_eq!(
+            greedy(1, &good, &ragged, &[0.0, 0.0], 0.0),
+            Err(MetricsError::Ragged { index: 1, len: 1, expected: 2 })
+        );
+        let bad = [c(vec![1.0, 1.0]), c(vec![1.0, 1.0, 1.0])];
+        assert_eq!(
+            greedy(1, &bad, &archive, &[0.0, 0.0], 0.0),
+            Err(MetricsError::Ragged { index: 3, len: 3, expected: 2 })
+        );
+        let infinite = [vec![1.0, 2.0], vec![f64::INFINITY, 1.0]];
+        assert_eq!(greedy(1, &good, &infinite, &[0.0, 0.0], 0.0), Err(MetricsError::NonFinite { index: 1 }));
+        // A non-finite prediction is skipped, not an error, even when it would be the only pick.
+        let nan = [c(vec![f64::NAN, 5.0]), c(vec![0.5, 0.5])];
+        assert_eq!(greedy(2, &nan, &archive, &[0.0, 0.0], 0.0), Ok(vec![1]));
+        assert_eq!(greedy(2, &nan[..1], &archive, &[0.0, 0.0], 0.0), Ok(vec![]));
+        assert_eq!(quality(&[vec![1.0, 2.0]], &[], 0.0), Err(MetricsError::NoObjectives));
+        assert_eq!(quality(&[vec![1.0, 2.0]], &[f64::INFINITY, 0.0], 0.0), Err(MetricsError::NonFiniteReference));
+        assert_eq!(quality(&ragged, &[0.0, 0.0], 0.0), Err(MetricsError::Ragged { index: 1, len: 1, expected: 2 }));
+        assert_eq!(quality(&infinite, &[0.0, 0.0], 0.0), Err(MetricsError::NonFinite { index: 1 }));
+    }
+
+    #[test]
+    fn quality_counts_points_on_the_reference_in_the_sparsity_only() -> Result<(), MetricsError> {
+        // (0, 3) is admissible (≥ the reference) but adds no hypervolume; (−1, 9) is not admissible.
+        let pts = [vec![2.0, 1.0], vec![0.0, 3.0], vec![-1.0, 9.0], vec![1.0, 0.5]];
+        assert_eq!(quality(&pts, &[0.0, 0.0], 0.0)?, 2.0);
+        assert_eq!(quality(&pts, &[0.0, 0.0], 1.0)?, 2.0 - (4.0 + 4.0));
+        Ok(())
     }
 }

@@ -40,6 +40,21 @@ impl PointMass {
     pub fn boxed() -> Result<Box<dyn MoEnv>, EnvError> {
         Ok(Box::new(Self::new()))
     }
+
+    /// The 3-objective variant (`point-mass-3obj`): objective 2 rewards saving force,
+    /// `1 − |a|²` per step, so speed in either direction costs it.
+    pub fn three_objectives() -> Self {
+        let mut p = Self::new();
+        p.spec.name = "point-mass-3obj";
+        p.spec.num_objectives = 3;
+        p.spec.objective_names = &["x-speed", "y-speed", "energy"];
+        p
+    }
+
+    /// [`PointMass::three_objectives`], boxed.
+    pub fn boxed_three_objectives() -> Result<Box<dyn MoEnv>, EnvError> {
+        Ok(Box::new(Self::three_objectives()))
+    }
 }
 
 impl Default for PointMass {
@@ -71,11 +86,10 @@ impl MoEnv for PointMass {
         let (vx, vy) = (DAMPING * vx + (1.0 - DAMPING) * a[0], DAMPING * vy + (1.0 - DAMPING) * a[1]);
         self.state = [x + vx * self.spec.control_dt, y + vy * self.spec.control_dt, vx, vy];
         self.t += 1;
-        Ok(Step {
-            obs: self.state.to_vec(),
-            rewards: vec![vx, vy],
-            terminated: false,
-            truncated: self.t >= self.spec.horizon,
-        })
+        let mut rewards = vec![vx, vy];
+        if self.spec.num_objectives == 3 {
+            rewards.push(1.0 - (a[0] * a[0] + a[1] * a[1]));
+        }
+        Ok(Step { obs: self.state.to_vec(), rewards, terminated: false, truncated: self.t >= self.spec.horizon })
     }
 }

@@ -1,0 +1,314 @@
+//! The PGMORL loop end to end on the point-mass problem: the archive it finds, the budget it keeps,
+//! resuming bit for bit, dropping a diverging task, the baselines, and the `pgmorl train` command.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use pgmorl_trainer::evolution::{Algo, Control, Event, RunEnd, RunState, TrainConfig, Trainer};
+use pgmorl_trainer::executor::{Executor, TaskContext, TaskOutcome, TaskSpec, Threads};
+use pgmorl_trainer::metrics::dominates;
+use pgmorl_trainer::mopg;
+use pgmorl_trainer::testing::PointMass;
+use pgmorl_trainer::{EnvMaker, Policy, evolution};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pgmorl-train-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// Runs (or continues) a trainer to its end or `max_generations`, collecting warnings.
+fn drive(trainer: &mut Trainer<'_>, executor: &dyn Executor, max_generations: Option<u64>) -> (RunEnd, Vec<String>) {
+    let stop = AtomicBool::new(false);
+    let mut warnings = Vec::new();
+    let mut on_event = |e: Event<'_>| {
+        if let Event::Warning(w) = e {
+            warnings.push(w.to_owned());
+        }
+    };
+    let mut control =
+        Control { stop: &stop, max_generations, time_limit: None, on_iteration: &|_, _| {}, on_event: &mut on_event };
+    let end = trainer.run(executor, &mut control).unwrap();
+    (end, warnings)
+}
+
+fn train(dir: &Path, algo: Algo, seed: u64, config: TrainConfig) -> RunState {
+    let maker: &EnvMaker = &PointMass::boxed;
+    let mut t = Trainer::create(dir, "point-mass", algo, seed, config, maker).unwrap();
+    let (end, _) = drive(&mut t, &Threads::new(2), None);
+    assert_eq!(end, RunEnd::Finished);
+    t.state().clone()
+}
+
+/// Everything of two states that a run determines (wall-clock seconds are not).
+fn comparable(s: &RunState) -> String {
+    let mut s = s.clone();
+    s.seconds = 0.0;
+    s.metrics.iter_mut().for_each(|m| m.seconds = 0.0);
+    serde_json::to_string(&s).unwrap()
+}
+
+fn policy_bytes(dir: &Path, state: &RunState) -> Vec<(u64, Vec<u8>)> {
+    state
+        .archive
+        .iter()
+        .chain(&state.population)
+        .map(|m| (m.policy, std::fs::read(evolution::policy_dir(dir, m.policy).join("policy.safetensors")).unwrap()))
+        .collect()
+}
+
+#[test]
+fn pgmorl_finds_a_nondominated_archive_within_the_budget() {
+    let dir = scratch("archive");
+    let config = TrainConfig::for_env("point-mass");
+    let budget = config.budget;
+    let s = train(&dir, Algo::Pgmorl, 3, config);
+    // The budget is never exceeded, and the last generation used what was left.
+    assert!(s.train_steps <= budget && s.train_steps + s.metrics.last().unwrap().tasks as u64 * 200 > budget);
+    assert_eq!(s.metrics.len() as u64, s.generation);
+    assert!(s.generation >= 3, "warm-up and at least two generations: {}", s.generation);
+    assert!(s.eval_steps > 0);
+    // EP: non-empty, non-dominated, above the reference, and better than the warm-up's.
+    assert!(s.archive.len() >= 3, "archive of {}", s.archive.len());
+    for a in &s.archive {
+        assert!(!s.archive.iter().any(|b| dominates(&b.objectives, &a.objectives)), "{a:?} is dominated");
+        assert!(a.objectives.iter().all(|v| v.is_finite() && *v >= -60.0));
+    }
+    let hv: Vec<f64> = s.metrics.iter().map(|m| m.hypervolume).collect();
+    assert!(hv.windows(2).all(|w| w[1] >= w[0]), "EP's hypervolume never falls: {hv:?}");
+    assert!(hv.last() > hv.first(), "the evolutionary stage improved on the warm-up: {hv:?}");
+    // Every archived policy loads and evaluates to exactly its recorded objectives.
+    for a in &s.archive {
+        let p = Policy::load(&evolution::policy_dir(&dir, a.policy)).unwrap();
+        assert_eq!(p.meta().objectives.as_ref(), Some(&a.objectives));
+    }
+    // The run directory's files.
+    for f in ["config.toml", "checkpoint.json", "objectives.csv", "population.csv", "metrics.csv", "history.jsonl"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("objectives.csv")).unwrap();
+    assert_eq!(csv.lines().count(), s.archive.len() + 1);
+    let history = std::fs::read_to_string(dir.join("history.jsonl")).unwrap();
+    assert_eq!(history.lines().count(), s.history.len());
+    // Policies no longer in the archive or population were removed.
+    let on_disk = std::fs::read_dir(dir.join("policies")).unwrap().count();
+    let kept: std::collections::BTreeSet<u64> = s.archive.iter().chain(&s.population).map(|m| m.policy).collect();
+    assert_eq!(on_disk, kept.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn archived_objectives_are_the_policies_evaluation() {
+    // F(π) of an archived policy, re-evaluated with the run's evaluation episodes, is what the
+    // run recorded: the archive holds measured points, not estimates.
+    let dir = scratch("reevaluate");
+    let s = train(&dir, Algo::Pgmorl, 5, TrainConfig::for_env("point-mass"));
+    let maker: &EnvMaker = &PointMass::boxed;
+    let reevaluated: Vec<Vec<f64>> = s
+        .archive
+        .iter()
+        .map(|a| {
+            let p = Policy::load(&evolution::policy_dir(&dir, a.policy)).unwrap();
+            mopg::evaluate(&p, maker, s.config.mopg.eval_episodes, evolution::eval_seed(s.seed)).unwrap()
+        })
+        .collect();
+    let recorded: Vec<Vec<f64>> = s.archive.iter().map(|a| a.objectives.clone()).collect();
+    assert_eq!(reevaluated, recorded);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn resume_continues_bit_for_bit() {
+    let (a, b) = (scratch("whole"), scratch("resumed"));
+    let config = TrainConfig::for_env("point-mass");
+    let whole = train(&a, Algo::Pgmorl, 7, config.clone());
+    let maker: &EnvMaker = &PointMass::boxed;
+    {
+        let mut t = Trainer::create(&b, "point-mass", Algo::Pgmorl, 7, config, maker).unwrap();
+        assert_eq!(drive(&mut t, &Threads::new(1), Some(2)).0, RunEnd::Paused);
+        assert_eq!(t.state().generation, 2);
+    }
+    // A new process would start here: only the directory carries over.
+    let mut t = Trainer::resume(&b, maker).unwrap();
+    assert_eq!(t.state().generation, 2);
+    assert_eq!(drive(&mut t, &Threads::new(2), None).0, RunEnd::Finished);
+    assert_eq!(comparable(t.state()), comparable(&whole));
+    assert_eq!(policy_bytes(&b, t.state()), policy_bytes(&a, &whole));
+    // Creating a run over an existing one is refused.
+    assert!(Trainer::create(&b, "point-mass", Algo::Pgmorl, 7, TrainConfig::for_env("point-mass"), maker).is_err());
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+/// Poisons one task of every generation after the warm-up: its return normaliser's variance is
+/// NaN, so its normalised rewards, returns and losses are NaN.
+struct Poison {
+    inner: Threads,
+    task: usize,
+}
+
+impl Executor for Poison {
+    fn execute(&self, mut tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome> {
+        if tasks[0].schedule_start > 0
+            && let Some(t) = tasks.get_mut(self.task)
+        {
+            let m = t.policy.num_objectives();
+            t.policy.meta_mut().ret_rms.var = vec![f64::NAN; m];
+        }
+        self.inner.execute(tasks, ctx)
+    }
+}
+
+#[test]
+fn a_diverging_task_is_dropped_and_never_reaches_the_archive() {
+    let dir = scratch("poison");
+    let maker: &EnvMaker = &PointMass::boxed;
+    let mut t =
+        Trainer::create(&dir, "point-mass", Algo::Pgmorl, 11, TrainConfig::for_env("point-mass"), maker).unwrap();
+    let (end, warnings) = drive(&mut t, &Poison { inner: Threads::new(2), task: 1 }, None);
+    assert_eq!(end, RunEnd::Finished);
+    let s = t.state();
+    let generations = s.generation as usize - 1;
+    assert_eq!(warnings.len(), generations, "{warnings:?}");
+    assert!(warnings.iter().all(|w| w.contains("task 1 dropped") && w.contains("not finite")), "{warnings:?}");
+    assert_eq!(s.warnings, warnings);
+    assert!(s.metrics[1..].iter().all(|m| m.dropped == 1));
+    // Its steps were spent and are counted.
+    assert!(s.train_steps <= s.config.budget);
+    for a in &s.archive {
+        let p = Policy::load(&evolution::policy_dir(&dir, a.policy)).unwrap();
+        assert!(p.flat_params().unwrap().iter().all(|v| v.is_finite()));
+        assert!(p.meta().ret_rms.var.iter().all(|v| v.is_finite()), "a poisoned policy reached the archive");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run_whatever_the_threads() {
+    let (a, b) = (scratch("seed-a"), scratch("seed-b"));
+    let config = TrainConfig { budget: 3 * 6 * 200 + 4 * 3 * 200, ..TrainConfig::for_env("point-mass") };
+    let x = train(&a, Algo::Pgmorl, 21, config.clone());
+    let maker: &EnvMaker = &PointMass::boxed;
+    let mut t = Trainer::create(&b, "point-mass", Algo::Pgmorl, 21, config, maker).unwrap();
+    drive(&mut t, &Threads::new(1), None);
+    assert_eq!(comparable(t.state()), comparable(&x));
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn baselines_run_in_the_same_framework() {
+    for algo in [Algo::Ra, Algo::Pfa, Algo::Moead, Algo::Random] {
+        let dir = scratch(algo.name());
+        let s = train(&dir, algo, 2, TrainConfig::for_env("point-mass"));
+        assert!(!s.archive.is_empty(), "{algo:?}");
+        assert!(s.train_steps <= s.config.budget && s.generation >= 3, "{algo:?}");
+        let nodes = s.history.nodes();
+        match algo {
+            Algo::Ra | Algo::Pfa => {
+                // Each task continues its own lineage: one chain per warm-up weight.
+                assert_eq!(s.lineages.len(), 3, "{algo:?}");
+                let roots = nodes.iter().filter(|n| n.parent.is_none()).count();
+                assert_eq!(roots, 3);
+                for n in nodes {
+                    let children = nodes.iter().filter(|c| c.parent == Some(n.id)).count();
+                    assert!(children <= 1, "{algo:?}: node {} has {children} children", n.id);
+                }
+                if algo == Algo::Ra {
+                    // RA keeps the warm-up weights.
+                    assert!(nodes.iter().all(|n| [0.0, 0.5, 1.0].iter().any(|w| (n.weight[0] - w).abs() < 1e-6)));
+                } else {
+                    // PFA's weights move away from the grid.
+                    assert!(nodes.iter().any(|n| ![0.0, 0.5, 1.0].iter().any(|w| (n.weight[0] - w).abs() < 1e-6)));
+                }
+            }
+            _ => assert!(s.lineages.is_empty()),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    // PFA is a 2-objective method.
+    let err = TrainConfig::for_env("hopper-3obj").validate(3, Algo::Pfa).unwrap_err();
+    assert!(err.to_string().contains("2 objectives"), "{err}");
+}
+
+#[test]
+fn budget_and_configuration_errors_are_clear() {
+    let c = TrainConfig::for_env("point-mass");
+    let small = TrainConfig { budget: 100, ..c.clone() };
+    let err = small.validate(2, Algo::Pgmorl).unwrap_err().to_string();
+    assert!(err.contains("warm-up") && err.contains("100"), "{err}");
+    let t = c.with_toml("num_tasks = 9\n[mopg]\nnum_steps = 50\n").unwrap();
+    assert_eq!((t.num_tasks, t.mopg.num_steps, t.mopg.num_envs), (9, 50, 2));
+    assert!(c.with_toml("num_taskz = 9").is_err());
+    assert!(c.with_toml("[mopg]\ngamma = 2.0").unwrap().validate(2, Algo::Pgmorl).is_err());
+    // The reference's settings and real budgets (reference §3.1).
+    let h = TrainConfig::for_env("hopper");
+    assert_eq!((h.num_tasks, h.warmup_iterations, h.task_iterations, h.buffers), (6, 200, 40, 100));
+    assert_eq!(h.budget, 6 * 976 * 8192);
+    assert_eq!(h.reference_num_env_steps(), 976 * 8192);
+    assert_eq!(h.schedule_length(2), 976);
+    let h3 = TrainConfig::for_env("hopper-3obj");
+    assert_eq!((h3.num_tasks, h3.warmup_weights(3).len(), h3.sparsity_weight), (15, 15, 1e6));
+    assert_eq!(TrainConfig::for_env("swimmer").budget, 6 * 244 * 8192);
+    assert_eq!(TrainConfig::for_env("humanoid").budget, 6 * 1220 * 16384);
+}
+
+#[test]
+fn three_objectives_through_the_same_loop() {
+    let dir = scratch("3obj");
+    let maker: &EnvMaker = &PointMass::boxed_three_objectives;
+    let config = TrainConfig::for_env("point-mass-3obj");
+    assert_eq!(config.warmup_weights(3).len(), 6);
+    let mut t = Trainer::create(&dir, "point-mass-3obj", Algo::Pgmorl, 1, config, maker).unwrap();
+    assert_eq!(drive(&mut t, &Threads::new(2), None).0, RunEnd::Finished);
+    let s = t.state();
+    assert!(s.generation >= 3 && !s.archive.is_empty());
+    for a in &s.archive {
+        assert_eq!(a.objectives.len(), 3);
+        assert!(!s.archive.iter().any(|b| dominates(&b.objectives, &a.objectives)));
+    }
+    // Later generations trained with weights off the warm-up grid (the 3-objective candidates).
+    let grid = |w: f64| [0.0, 0.5, 1.0].iter().any(|g| (w - g).abs() < 1e-6);
+    assert!(
+        s.history
+            .nodes()
+            .iter()
+            .filter(|n| n.generation > 0)
+            .all(|n| (n.weight.iter().sum::<f64>() - 1.0).abs() < 1e-6)
+    );
+    assert!(s.history.nodes().iter().any(|n| n.generation > 0 && !n.weight.iter().all(|&w| grid(w))));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn predictions_from_recorded_histories_terminate_finite_and_bounded() {
+    use pgmorl_trainer::predict::Predictor;
+    use pgmorl_trainer::select::candidate_weights;
+    for (name, maker) in
+        [("point-mass", &PointMass::boxed as &EnvMaker), ("point-mass-3obj", &PointMass::boxed_three_objectives)]
+    {
+        let dir = scratch(&format!("history-{name}"));
+        let mut t = Trainer::create(&dir, name, Algo::Pgmorl, 9, TrainConfig::for_env(name), maker).unwrap();
+        drive(&mut t, &Threads::new(2), None);
+        // Read back the recorded history as a user would, from history.jsonl.
+        let text = std::fs::read_to_string(dir.join("history.jsonl")).unwrap();
+        let nodes: Vec<pgmorl_trainer::history::Node> =
+            text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(&nodes, t.state().history.nodes());
+        let records = t.state().history.records();
+        assert!(!records.is_empty());
+        for n in &nodes {
+            let p = Predictor::fit(&n.objectives, &records).expect("a model whenever the history has records");
+            for w in candidate_weights(&n.weight, &[], 7, 0.25, 1) {
+                let f = p.predict(&w);
+                // |Δ| ≤ A + |c| ≤ 500 + 500 by the fit's bounds.
+                assert!(f.iter().zip(&n.objectives).all(|(f, o)| f.is_finite() && (f - o).abs() <= 1000.0));
+            }
+        }
+        // Short data: one record still gives a model; none gives none (the loop then predicts no
+        // change and counts the member in `prediction_fallbacks`).
+        assert!(Predictor::fit(&nodes[0].objectives, &records[..1]).is_some());
+        assert!(Predictor::fit(&nodes[0].objectives, &[]).is_none());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

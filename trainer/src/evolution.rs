@@ -356,8 +356,9 @@ pub struct RunState {
     pub archive: Vec<Member>,
     /// The population (performance buffers, flattened).
     pub population: Vec<Member>,
-    /// RA and PFA: the last policy of each task, by task index.
-    pub lineages: Vec<Member>,
+    /// RA and PFA: the last policy of each warm-up weight's lineage, by the weight's index in the
+    /// warm-up grid (`None` where its warm-up task was dropped).
+    pub lineages: Vec<Option<Member>>,
     /// The RL history record R.
     pub history: History,
     /// One entry per completed generation.
@@ -422,6 +423,26 @@ pub enum Event<'a> {
 }
 
 /// The PGMORL loop over one run directory.
+///
+/// ```
+/// use std::sync::atomic::AtomicBool;
+/// use pgmorl_trainer::evolution::{Algo, Control, RunEnd, TrainConfig, Trainer};
+/// use pgmorl_trainer::executor::Threads;
+/// use pgmorl_trainer::testing::PointMass;
+///
+/// let dir = std::env::temp_dir().join(format!("pgmorl-doc-{}", std::process::id()));
+/// let config = TrainConfig::for_env("point-mass"); // the test problem's small settings
+/// let mut trainer = Trainer::create(&dir, "point-mass", Algo::Pgmorl, 0, config, &PointMass::boxed)?;
+/// let stop = AtomicBool::new(false); // Ctrl-C would set it
+/// let mut on_event = |_: pgmorl_trainer::evolution::Event<'_>| {};
+/// let mut control =
+///     Control { stop: &stop, max_generations: None, time_limit: None, on_iteration: &|_, _| {}, on_event: &mut on_event };
+/// assert_eq!(trainer.run(&Threads::new(0), &mut control)?, RunEnd::Finished);
+/// let state = trainer.state();
+/// assert!(!state.archive.is_empty() && state.train_steps <= state.config.budget);
+/// # std::fs::remove_dir_all(&dir).ok();
+/// # Ok::<(), pgmorl_trainer::TrainerError>(())
+/// ```
 pub struct Trainer<'a> {
     dir: RunDir,
     state: RunState,
@@ -505,7 +526,7 @@ impl<'a> Trainer<'a> {
             return Err(dir.bad(format!("the run is on {}, not {}", state.env, spec.name)));
         }
         let mut policies = BTreeMap::new();
-        for member in state.population.iter().chain(&state.lineages) {
+        for member in state.population.iter().chain(state.lineages.iter().flatten()) {
             if let std::collections::btree_map::Entry::Vacant(e) = policies.entry(member.policy) {
                 e.insert(Policy::load(&dir.policy(member.policy))?);
             }
@@ -539,6 +560,19 @@ impl<'a> Trainer<'a> {
             let t0 = Instant::now();
             let (planned, fallbacks) = self.plan(control)?;
             if planned.is_empty() {
+                let (c, s) = (&self.state.config, &self.state);
+                let left = c.budget.saturating_sub(s.train_steps);
+                if left >= c.num_tasks as u64 * c.steps_per_iteration() {
+                    let msg = format!(
+                        "generation {}: no task to run (population of {}); the run ends after {} of its {} training env steps",
+                        s.generation,
+                        s.population.len(),
+                        s.train_steps,
+                        c.budget
+                    );
+                    (control.on_event)(Event::Warning(&msg));
+                    self.state.warnings.push(msg);
+                }
                 self.state.finished = true;
                 self.save()?;
                 break;
@@ -592,10 +626,7 @@ impl<'a> Trainer<'a> {
         let remaining = c.budget.saturating_sub(s.train_steps);
         let (choices, fallbacks): (Vec<Choice>, usize) = match s.algo {
             Algo::Pgmorl => self.select_by_prediction(control)?,
-            Algo::Ra => {
-                let w = c.warmup_weights(m);
-                (s.lineages.iter().cloned().zip(w).collect(), 0)
-            }
+            Algo::Ra => (lineage_choices(&s.lineages, c.warmup_weights(m)), 0),
             Algo::Pfa => {
                 // The reference's delta ratio: how far through the evolutionary stage this
                 // generation's end is, 0 → 1; weight i moves from i·δ towards (i + 1)·δ.
@@ -612,7 +643,7 @@ impl<'a> Trainer<'a> {
                         vec![x, 1.0 - x]
                     })
                     .collect();
-                (s.lineages.iter().cloned().zip(w).collect(), 0)
+                (lineage_choices(&s.lineages, w), 0)
             }
             Algo::Moead => {
                 let picks = c
@@ -846,18 +877,16 @@ impl<'a> Trainer<'a> {
             });
         }
         if matches!(self.state.algo, Algo::Ra | Algo::Pfa) {
-            if self.state.lineages.is_empty() {
+            if g == 0 {
                 // Warm-up: every task starts a lineage (a dropped one has none and is not continued).
-                let mut lineages = Vec::new();
-                for k in last_of_task.iter().flatten() {
-                    lineages.push(member_of(id_of(*k, &mut self.state), &pending[*k]));
-                }
-                self.state.lineages = lineages;
-            } else {
-                for (i, k) in last_of_task.iter().enumerate() {
-                    if let (Some(k), true) = (k, i < self.state.lineages.len()) {
-                        self.state.lineages[i] = member_of(id_of(*k, &mut self.state), &pending[*k]);
-                    }
+                self.state.lineages = vec![None; last_of_task.len()];
+            }
+            // Task i of a later generation continued the i-th lineage that exists.
+            let alive: Vec<usize> =
+                (0..self.state.lineages.len()).filter(|&l| g == 0 || self.state.lineages[l].is_some()).collect();
+            for (i, k) in last_of_task.iter().enumerate() {
+                if let (Some(k), Some(&l)) = (k, alive.get(i)) {
+                    self.state.lineages[l] = Some(member_of(id_of(*k, &mut self.state), &pending[*k]));
                 }
             }
         }
@@ -872,7 +901,8 @@ impl<'a> Trainer<'a> {
             };
             self.dir.save_policy(id, &p.policy, &report)?;
         }
-        let training: BTreeSet<u64> = population.iter().chain(&self.state.lineages).map(|m| m.policy).collect();
+        let training: BTreeSet<u64> =
+            population.iter().chain(self.state.lineages.iter().flatten()).map(|m| m.policy).collect();
         for (&k, &id) in &ids {
             if training.contains(&id) {
                 self.policies.insert(id, pending[k].policy.clone());
@@ -915,7 +945,7 @@ impl<'a> Trainer<'a> {
             .archive
             .iter()
             .chain(&self.state.population)
-            .chain(&self.state.lineages)
+            .chain(self.state.lineages.iter().flatten())
             .map(|m| m.policy)
             .collect();
         self.dir.remove_policies_except(&keep)
@@ -926,6 +956,11 @@ impl<'a> Trainer<'a> {
 /// archived policy is `mopg::evaluate(π, …, eval_episodes, eval_seed(seed))`.
 pub fn eval_seed(seed: u64) -> u64 {
     mix(seed, STREAM_EVAL, 0)
+}
+
+/// RA and PFA: each existing lineage with its grid weight (after the warm-up's weight order).
+fn lineage_choices(lineages: &[Option<Member>], weights: Vec<Vec<f64>>) -> Vec<Choice> {
+    lineages.iter().zip(weights).filter_map(|(l, w)| Some((l.clone()?, w))).collect()
 }
 
 fn to_f64(w: &[f32]) -> Vec<f64> {

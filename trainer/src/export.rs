@@ -110,9 +110,7 @@ pub fn families_file(
 
 /// Writes `bytes` to `path` through a temporary file and a rename, so a crash never leaves half a file.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), TrainerError> {
-    let tmp = path.with_extension("pgmf.tmp");
-    std::fs::write(&tmp, bytes).map_err(|e| TrainerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| TrainerError::io(path, e))
+    crate::run_dir::write_atomically(path, bytes)
 }
 
 /// [`family_file`], written to `path` (through a temporary file and a rename).

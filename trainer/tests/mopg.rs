@@ -5,18 +5,10 @@ use pgmorl_trainer::mopg::{self, MopgConfig};
 use pgmorl_trainer::testing::PointMass;
 use pgmorl_trainer::{Policy, Weight};
 
-/// A small, fast configuration: 2 × 100 steps per iteration (4 episodes of 50 steps).
+/// A small, fast configuration: 2 × 100 steps per iteration (4 episodes of 50 steps), the loop's
+/// own settings for the point-mass problem.
 fn small() -> MopgConfig {
-    MopgConfig {
-        num_steps: 100,
-        num_envs: 2,
-        epochs: 4,
-        minibatches: 4,
-        lr: 3e-3,
-        actor_hidden: vec![16, 16],
-        critic_hidden: vec![16, 16],
-        ..MopgConfig::default()
-    }
+    pgmorl_trainer::evolution::TrainConfig::for_env("point-mass").mopg
 }
 
 fn point_mass_policy(config: &MopgConfig, seed: u64) -> Policy {

@@ -145,11 +145,13 @@ fn resume_continues_bit_for_bit() {
 struct Poison {
     inner: Threads,
     task: usize,
+    /// Poison the warm-up instead of the later generations.
+    warmup: bool,
 }
 
 impl Executor for Poison {
     fn execute(&self, mut tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome> {
-        if tasks[0].schedule_start > 0
+        if (tasks[0].schedule_start == 0) == self.warmup
             && let Some(t) = tasks.get_mut(self.task)
         {
             let m = t.policy.num_objectives();
@@ -165,7 +167,7 @@ fn a_diverging_task_is_dropped_and_never_reaches_the_archive() {
     let maker: &EnvMaker = &PointMass::boxed;
     let mut t =
         Trainer::create(&dir, "point-mass", Algo::Pgmorl, 11, TrainConfig::for_env("point-mass"), maker).unwrap();
-    let (end, warnings) = drive(&mut t, &Poison { inner: Threads::new(2), task: 1 }, None);
+    let (end, warnings) = drive(&mut t, &Poison { inner: Threads::new(2), task: 1, warmup: false }, None);
     assert_eq!(end, RunEnd::Finished);
     let s = t.state();
     let generations = s.generation as usize - 1;
@@ -207,7 +209,7 @@ fn baselines_run_in_the_same_framework() {
         match algo {
             Algo::Ra | Algo::Pfa => {
                 // Each task continues its own lineage: one chain per warm-up weight.
-                assert_eq!(s.lineages.len(), 3, "{algo:?}");
+                assert_eq!(s.lineages.iter().flatten().count(), 3, "{algo:?}");
                 let roots = nodes.iter().filter(|n| n.parent.is_none()).count();
                 assert_eq!(roots, 3);
                 for n in nodes {
@@ -226,6 +228,17 @@ fn baselines_run_in_the_same_framework() {
         }
         let _ = std::fs::remove_dir_all(&dir);
     }
+    // A lineage whose warm-up task diverged is not continued; the others keep their weights.
+    let dir = scratch("ra-dropped");
+    let maker: &EnvMaker = &PointMass::boxed;
+    let mut t = Trainer::create(&dir, "point-mass", Algo::Ra, 2, TrainConfig::for_env("point-mass"), maker).unwrap();
+    let (_, warnings) = drive(&mut t, &Poison { inner: Threads::new(2), task: 1, warmup: true }, None);
+    let s = t.state();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(s.lineages[1].is_none() && s.lineages[0].is_some() && s.lineages[2].is_some());
+    let later: Vec<f64> = s.history.nodes().iter().filter(|n| n.generation > 0).map(|n| n.weight[0]).collect();
+    assert!(!later.is_empty() && later.iter().all(|&w| w == 0.0 || w == 1.0), "{later:?}");
+    let _ = std::fs::remove_dir_all(&dir);
     // PFA is a 2-objective method.
     let err = TrainConfig::for_env("hopper-3obj").validate(3, Algo::Pfa).unwrap_err();
     assert!(err.to_string().contains("2 objectives"), "{err}");

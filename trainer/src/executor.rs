@@ -126,11 +126,13 @@ pub fn run_task(mut spec: TaskSpec, ctx: &TaskContext<'_>) -> TaskOutcome {
             ctx.make_env,
             &mut |s, policy| {
                 done += 1;
+                // The rollout's steps are spent whatever happens next.
+                outcome.train_steps += s.env_steps as u64;
                 if policy.flat_params()?.iter().any(|v| !v.is_finite()) {
+                    (ctx.on_iteration)(s.env_steps as u64, 0);
                     return Err(TrainerError::Diverged { iteration: s.iteration, what: "parameter" });
                 }
                 let (f, steps) = mopg::evaluate_counted(policy, ctx.make_env, episodes, ctx.eval_seed)?;
-                outcome.train_steps += s.env_steps as u64;
                 outcome.eval_steps += steps;
                 (ctx.on_iteration)(s.env_steps as u64, steps);
                 if f.iter().any(|v| !v.is_finite()) {
@@ -167,6 +169,11 @@ pub fn run_task(mut spec: TaskSpec, ctx: &TaskContext<'_>) -> TaskOutcome {
             outcome.end = TaskEnd::Interrupted;
         }
         Err(e) => {
+            // A loss or gradient diverges inside an iteration's update, after its rollout: those
+            // steps were spent too (the hook, which counts an iteration's steps, was not reached).
+            if matches!(e, TrainerError::Diverged { what: "loss" | "gradient norm", .. }) {
+                outcome.train_steps += (ctx.mopg.num_steps * ctx.mopg.num_envs) as u64;
+            }
             outcome.snapshots.clear();
             outcome.end = TaskEnd::Dropped(e.to_string());
         }

@@ -175,8 +175,11 @@ fn a_diverging_task_is_dropped_and_never_reaches_the_archive() {
     assert!(warnings.iter().all(|w| w.contains("task 1 dropped") && w.contains("not finite")), "{warnings:?}");
     assert_eq!(s.warnings, warnings);
     assert!(s.metrics[1..].iter().all(|m| m.dropped == 1));
-    // Its steps were spent and are counted.
+    // Its steps were spent and are counted: the poisoned task's first rollout (200 steps), the
+    // other three tasks' whole tasks.
     assert!(s.train_steps <= s.config.budget);
+    let g1 = &s.metrics[1];
+    assert_eq!(g1.train_steps - s.metrics[0].train_steps, (g1.tasks as u64 - 1) * g1.iterations as u64 * 200 + 200);
     for a in &s.archive {
         let p = Policy::load(&evolution::policy_dir(&dir, a.policy)).unwrap();
         assert!(p.flat_params().unwrap().iter().all(|v| v.is_finite()));

@@ -534,6 +534,64 @@ impl<'a> Trainer<'a> {
         Ok(Self { dir, state, policies, make_env, spec })
     }
 
+    /// Starts a new run in `dir` from the warm-up of the run in `source`, with algorithm `algo`:
+    /// the state right after the warm-up (generation 1: population, archive, history, lineages
+    /// and their policies) is copied and the evolutionary stage runs with `algo`. As the warm-up
+    /// depends on the seed and settings only, the result is the run `create` would give with
+    /// `algo` and the source's seed and settings, for the cost of one warm-up per seed (paired
+    /// comparisons of algorithms). `source` must stand right after its warm-up (a run paused
+    /// with `max_generations: Some(1)`).
+    pub fn from_warmup(
+        source: &Path,
+        dir: &Path,
+        algo: Algo,
+        make_env: &'a EnvMaker<'a>,
+    ) -> Result<Self, TrainerError> {
+        let src = RunDir::open(source)?;
+        let mut state: RunState = src.read_checkpoint()?;
+        if state.format != STATE_FORMAT {
+            return Err(src.bad(format!("checkpoint format {:?}, expected {STATE_FORMAT:?}", state.format)));
+        }
+        let spec = make_env()?.spec().clone();
+        if spec.name != state.env {
+            return Err(src.bad(format!("the run is on {}, not {}", state.env, spec.name)));
+        }
+        if state.generation != 1 {
+            return Err(src.bad(format!(
+                "its checkpoint stands after generation {} (warm-up = 0); a fork needs it right after the warm-up (pause a run with --max-generations 1)",
+                state.generation.saturating_sub(1)
+            )));
+        }
+        if state.lineages.len() != state.config.warmup_weights(spec.num_objectives).len() {
+            return Err(src.bad("its warm-up recorded no lineages (made by an older pgmorl)".into()));
+        }
+        state.config.validate(spec.num_objectives, algo)?;
+        state.algo = algo;
+        state.finished = state.train_steps >= state.config.budget;
+        let dest = RunDir::create(dir)?;
+        let ids: BTreeSet<u64> = state
+            .archive
+            .iter()
+            .chain(&state.population)
+            .chain(state.lineages.iter().flatten())
+            .map(|m| m.policy)
+            .collect();
+        for id in ids {
+            let (from, to) = (src.policy(id), dest.policy(id));
+            std::fs::create_dir_all(&to).map_err(|e| TrainerError::io(&to, e))?;
+            let entries = std::fs::read_dir(&from).map_err(|e| TrainerError::io(&from, e))?;
+            for entry in entries {
+                let entry = entry.map_err(|e| TrainerError::io(&from, e))?;
+                let target = to.join(entry.file_name());
+                std::fs::copy(entry.path(), &target).map_err(|e| TrainerError::io(&target, e))?;
+            }
+        }
+        let trainer = Self { dir: dest, state, policies: BTreeMap::new(), make_env, spec };
+        trainer.dir.write_config(&trainer.state)?;
+        trainer.save()?;
+        Self::resume(dir, make_env)
+    }
+
     /// The run's state (as of the last completed generation, or after [`Trainer::run`]).
     pub fn state(&self) -> &RunState {
         &self.state
@@ -876,11 +934,15 @@ impl<'a> Trainer<'a> {
                 member_of(id_of(k, &mut self.state), &pending[k])
             });
         }
-        if matches!(self.state.algo, Algo::Ra | Algo::Pfa) {
-            if g == 0 {
-                // Warm-up: every task starts a lineage (a dropped one has none and is not continued).
-                self.state.lineages = vec![None; last_of_task.len()];
-            }
+        // The warm-up records a lineage per task whatever the algorithm, so that a run forked from
+        // the warm-up ([`Trainer::from_warmup`]) can be RA or PFA; only they continue lineages.
+        if g == 0 {
+            // A dropped warm-up task has no lineage and is not continued.
+            self.state.lineages = vec![None; last_of_task.len()];
+        } else if !matches!(self.state.algo, Algo::Ra | Algo::Pfa) {
+            self.state.lineages.clear();
+        }
+        if g == 0 || matches!(self.state.algo, Algo::Ra | Algo::Pfa) {
             // Task i of a later generation continued the i-th lineage that exists.
             let alive: Vec<usize> =
                 (0..self.state.lineages.len()).filter(|&l| g == 0 || self.state.lineages[l].is_some()).collect();

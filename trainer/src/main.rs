@@ -101,38 +101,7 @@ enum Command {
     /// Find a Pareto set with PGMORL (or a baseline): warm-up, then generations of tasks chosen by
     /// prediction-guided selection, until the budget of env steps is spent. Saves the run into
     /// --out after every generation; Ctrl-C stops it, `--resume` continues it.
-    Train {
-        /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
-        #[arg(long, required_unless_present = "resume")]
-        env: Option<String>,
-        /// Task selection: pgmorl, ra, pfa (2 objectives), moead or random.
-        #[arg(long, default_value = "pgmorl")]
-        algo: String,
-        /// Seed of every random choice.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Run directory to create (layout: trainer/README.md).
-        #[arg(long, required_unless_present = "resume")]
-        out: Option<PathBuf>,
-        /// Training env steps of all tasks together (default: the reference code's real count).
-        #[arg(long)]
-        budget: Option<String>,
-        /// TOML file overriding any of the loop's settings (`[mopg]` for the PPO ones).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Continue the run in this directory from its last checkpoint.
-        #[arg(long, conflicts_with_all = ["env", "out", "budget", "config", "seed", "algo"])]
-        resume: Option<PathBuf>,
-        /// Worker threads for the tasks (0: one per core).
-        #[arg(long, default_value_t = 0)]
-        workers: usize,
-        /// Stop (resumably) after the first generation that ends past this many minutes.
-        #[arg(long)]
-        time_limit: Option<f64>,
-        /// Stop (resumably) once this many generations are done in total (warm-up = generation 0).
-        #[arg(long)]
-        max_generations: Option<u64>,
-    },
+    Train(train_cli::Args),
     /// Hypervolume and sparsity of a point set (CSV: one point per line, one column per objective;
     /// a header line and `#` comments are skipped; objectives are maximised).
     Metrics {
@@ -245,7 +214,23 @@ fn usage(msg: impl Into<String>) -> anyhow::Error {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Cli::parse()) {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(), // --help, --version
+        Err(e) => {
+            // One line, as for every other usage error: clap's message without its usage block.
+            let text = e.render().to_string();
+            let lines: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.starts_with("Usage:"))
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect();
+            eprintln!("{} (see --help)", lines.join(" "));
+            return std::process::ExitCode::from(2);
+        }
+    };
+    match run(cli) {
         Ok(code) => code,
         Err(e) => {
             // One line: the context chain, outermost first.
@@ -259,20 +244,7 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<std::process::ExitCode> {
     match cli.command {
-        Command::Train { env, algo, seed, out, budget, config, resume, workers, time_limit, max_generations } => {
-            return train_cli::run(train_cli::Args {
-                env,
-                algo,
-                seed,
-                out,
-                budget,
-                config,
-                resume,
-                workers,
-                time_limit,
-                max_generations,
-            });
-        }
+        Command::Train(args) => return train_cli::run(args),
         Command::Metrics { points, reference, columns } => {
             metrics_of_file(&points, reference.as_deref(), columns.as_deref())?
         }

@@ -14,16 +14,42 @@ use pgmorl_trainer::executor::Threads;
 use crate::{make_env, usage};
 
 /// The command line of `pgmorl train`.
+#[derive(clap::Args)]
 pub struct Args {
+    /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
+    #[arg(long, required_unless_present_any = ["resume", "from_warmup"])]
     pub env: Option<String>,
+    /// Task selection: pgmorl, ra, pfa (2 objectives), moead or random.
+    #[arg(long, default_value = "pgmorl")]
     pub algo: String,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Run directory to create (layout: trainer/README.md).
+    #[arg(long, required_unless_present = "resume")]
     pub out: Option<PathBuf>,
+    /// Training env steps of all tasks together (default: the reference code's real count).
+    #[arg(long)]
     pub budget: Option<String>,
+    /// TOML file overriding any of the loop's settings (`[mopg]` for the PPO ones).
+    #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Continue the run in this directory from its last checkpoint.
+    #[arg(long, conflicts_with_all = ["env", "out", "budget", "config", "seed", "algo"])]
     pub resume: Option<PathBuf>,
+    /// Start --out from the warm-up of this run (paused with --max-generations 1) and go on
+    /// with --algo: the run --algo would make with that run's seed and settings, without
+    /// repeating the warm-up (paired comparisons of algorithms).
+    #[arg(long, conflicts_with_all = ["env", "budget", "config", "seed", "resume"], requires = "out")]
+    pub from_warmup: Option<PathBuf>,
+    /// Worker threads for the tasks (0: one per core).
+    #[arg(long, default_value_t = 0)]
     pub workers: usize,
+    /// Stop (resumably) after the first generation that ends past this many minutes.
+    #[arg(long)]
     pub time_limit: Option<f64>,
+    /// Stop (resumably) once this many generations are done in total (warm-up = generation 0).
+    #[arg(long)]
     pub max_generations: Option<u64>,
 }
 
@@ -47,27 +73,44 @@ pub fn run(args: Args) -> Result<ExitCode> {
         return Err(usage(format!("--time-limit {t}: expected a positive number of minutes")));
     }
     // The environment name decides the maker; on --resume it comes from the checkpoint.
-    let env_name = match (&args.resume, &args.env) {
-        (Some(dir), _) => {
+    let source = match (&args.resume, &args.from_warmup) {
+        (Some(dir), _) => Some(("--resume", dir)),
+        (None, Some(dir)) => Some(("--from-warmup", dir)),
+        (None, None) => None,
+    };
+    let env_name = match (source, &args.env) {
+        (Some((flag, dir)), _) => {
             let path = dir.join("checkpoint.json");
             let text = std::fs::read_to_string(&path).map_err(|e| {
-                usage(format!("--resume {}: {e} (not a run directory of `pgmorl train`?)", dir.display()))
+                usage(format!("{flag} {}: {e} (not a run directory of `pgmorl train`?)", dir.display()))
             })?;
             let v: serde_json::Value = serde_json::from_str(&text)
-                .map_err(|e| usage(format!("--resume {}: checkpoint.json: {e}", dir.display())))?;
+                .map_err(|e| usage(format!("{flag} {}: checkpoint.json: {e}", dir.display())))?;
             v["env"]
                 .as_str()
                 .map(str::to_owned)
-                .ok_or_else(|| usage(format!("--resume {}: checkpoint without env", dir.display())))?
+                .ok_or_else(|| usage(format!("{flag} {}: checkpoint without env", dir.display())))?
         }
         (None, Some(env)) => env.clone(),
         (None, None) => return Err(usage("--env is required (or --resume DIR)")),
     };
     make_env(&env_name).map_err(|e| usage(format!("--env {env_name}: {e}")))?;
     let maker = move || make_env(&env_name);
-    let mut trainer = match &args.resume {
-        Some(dir) => Trainer::resume(dir, &maker).map_err(|e| usage(format!("--resume {}: {e}", dir.display())))?,
-        None => {
+    let mut trainer = match (&args.resume, &args.from_warmup) {
+        (Some(dir), _) => {
+            Trainer::resume(dir, &maker).map_err(|e| usage(format!("--resume {}: {e}", dir.display())))?
+        }
+        (None, Some(source)) => {
+            let algo: Algo = args.algo.parse().map_err(|e: String| usage(format!("--algo: {e}")))?;
+            let out = args.out.clone().ok_or_else(|| usage("--out is required"))?;
+            Trainer::from_warmup(source, &out, algo, &maker).map_err(|e| match e {
+                pgmorl_trainer::TrainerError::Io { .. } => {
+                    anyhow::Error::new(e).context(format!("--out {}", out.display()))
+                }
+                e => usage(format!("--from-warmup {}: {e}", source.display())),
+            })?
+        }
+        (None, None) => {
             let env = args.env.clone().unwrap_or_default();
             let algo: Algo = args.algo.parse().map_err(|e: String| usage(format!("--algo: {e}")))?;
             let mut config = TrainConfig::for_env(&env);

@@ -32,7 +32,7 @@ fn train_on_hopper_then_resume_and_export() {
     let run = dir.join("run");
     let (run_s, config_s) = (run.to_str().unwrap(), config.to_str().unwrap());
     // Warm-up (6 weights × 2 iterations × 128 steps) and two generations of 3 tasks, pausing after
-    // the first of them.
+    // the warm-up.
     let budget = (6 * 2 * 128 + 2 * 3 * 128).to_string();
     let o = pgmorl(&[
         "train",
@@ -47,11 +47,17 @@ fn train_on_hopper_then_resume_and_export() {
         "--config",
         config_s,
         "--max-generations",
-        "2",
+        "1",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("paused"), "{}", text(&o));
     assert!(text(&o).contains("--num-env-steps"), "the budget in the reference code's terms: {}", text(&o));
+    // MOEA/D from the same warm-up: the warm-up's metrics line is shared, the budget kept.
+    let fork = dir.join("fork");
+    let fork_s = fork.to_str().unwrap();
+    let o = pgmorl(&["train", "--from-warmup", run_s, "--algo", "moead", "--out", fork_s]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("moead on hopper") && text(&o).contains("finished"), "{}", text(&o));
     let o = pgmorl(&["train", "--resume", run_s]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("finished"), "{}", text(&o));
@@ -59,6 +65,13 @@ fn train_on_hopper_then_resume_and_export() {
     assert_eq!(metrics.lines().count(), 1 + 3, "{metrics}");
     let last: Vec<&str> = metrics.lines().last().unwrap().split(',').collect();
     assert_eq!(last[5], budget, "every training step of the budget, no more");
+    let forked = std::fs::read_to_string(fork.join("metrics.csv")).unwrap();
+    assert_eq!(forked.lines().nth(1), metrics.lines().nth(1));
+    assert_eq!(forked.lines().last().unwrap().split(',').nth(5), Some(budget.as_str()));
+    // A finished run is no warm-up to fork.
+    let o = pgmorl(&["train", "--from-warmup", run_s, "--algo", "ra", "--out", dir.join("late").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("right after the warm-up"), "{}", text(&o));
     // The archive's policies are exportable as they are.
     let csv = std::fs::read_to_string(run.join("objectives.csv")).unwrap();
     let ids: Vec<String> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap().to_owned()).collect();
@@ -87,6 +100,8 @@ fn bad_arguments_give_one_line_and_status_2() {
         vec!["train", "--env", "hopper-3obj", "--out", out, "--algo", "pfa"],
         vec!["train", "--env", "hopper", "--out", out, "--config", "/nonexistent.toml"],
         vec!["train", "--resume", "/nonexistent-run"],
+        vec!["train", "--from-warmup", "/nonexistent-run", "--out", out],
+        vec!["train", "--from-warmup", "/nonexistent-run", "--out", out, "--budget", "5"],
         vec!["metrics", "/nonexistent.csv"],
     ] {
         let o = pgmorl(&args);

@@ -140,6 +140,39 @@ fn resume_continues_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&b);
 }
 
+#[test]
+fn a_run_forked_from_the_warmup_is_the_run_from_scratch() {
+    let config = TrainConfig::for_env("point-mass");
+    let maker: &EnvMaker = &PointMass::boxed;
+    // One warm-up (made under RANDOM) serves every algorithm.
+    let src = scratch("fork-warmup");
+    {
+        let mut t = Trainer::create(&src, "point-mass", Algo::Random, 11, config.clone(), maker).unwrap();
+        assert_eq!(drive(&mut t, &Threads::new(2), Some(1)).0, RunEnd::Paused);
+    }
+    for (algo, name) in [(Algo::Ra, "ra"), (Algo::Pgmorl, "pgmorl"), (Algo::Pfa, "pfa")] {
+        let (a, b) = (scratch(&format!("fork-whole-{name}")), scratch(&format!("fork-{name}")));
+        let whole = train(&a, algo, 11, config.clone());
+        let mut t = Trainer::from_warmup(&src, &b, algo, maker).unwrap();
+        assert_eq!((t.state().generation, t.state().algo), (1, algo));
+        assert_eq!(drive(&mut t, &Threads::new(1), None).0, RunEnd::Finished);
+        assert_eq!(comparable(t.state()), comparable(&whole), "{name}");
+        assert_eq!(policy_bytes(&b, t.state()), policy_bytes(&a, &whole), "{name}");
+        // A run past its warm-up is no source; the output must be a new directory.
+        let Err(err) = Trainer::from_warmup(&a, &scratch("fork-late"), algo, maker) else {
+            panic!("{name}: forked a finished run")
+        };
+        let err = err.to_string();
+        assert!(err.contains("right after the warm-up"), "{err}");
+        assert!(Trainer::from_warmup(&src, &b, algo, maker).is_err());
+        let _ = std::fs::remove_dir_all(&a);
+        let _ = std::fs::remove_dir_all(&b);
+    }
+    // The source is left as it was.
+    assert_eq!(Trainer::resume(&src, maker).unwrap().state().generation, 1);
+    let _ = std::fs::remove_dir_all(&src);
+}
+
 /// Poisons one task of every generation after the warm-up: its return normaliser's variance is
 /// NaN, so its normalised rewards, returns and losses are NaN.
 struct Poison {

@@ -95,6 +95,14 @@ pub enum Error {
     },
     /// Every preference component is zero.
     ZeroPreference,
+    /// No point of the front has finite scaled objectives `(F − r)/s` (they overflow f32).
+    NoFinitePoint,
+    /// The policy's action has a NaN or infinity at this index (its parameters overflow for this
+    /// observation); the action buffer is left as it was, so the controller can keep its safe action.
+    NonFiniteAction {
+        /// Index of the first bad component.
+        index: usize,
+    },
 }
 
 impl fmt::Display for Error {
@@ -112,6 +120,8 @@ impl fmt::Display for Error {
             Self::PreferenceDim { expected, got } => write!(f, "got {got} objective values, file has {expected}"),
             Self::BadPreference { index } => write!(f, "preference component {index} is negative or not finite"),
             Self::ZeroPreference => write!(f, "preference is all zeros"),
+            Self::NoFinitePoint => write!(f, "no point of the front has finite scaled objectives"),
+            Self::NonFiniteAction { index } => write!(f, "action component {index} is not finite"),
         }
     }
 }
@@ -164,7 +174,8 @@ impl<'f, 'c, const W: usize> Runtime<'f, 'c, W> {
         &self.selection
     }
 
-    /// Moves to the point where the preference ray meets the continuous front (FORMAT.md §9.2).
+    /// Moves to the point of the continuous front that preference `weight` selects: the best
+    /// Tchebycheff compromise, on the preference ray where the ray meets the front (FORMAT.md §9.2).
     pub fn set_preference(&mut self, weight: &[f32]) -> Result<&Selection, Error> {
         let sel = select::preference_point(&self.file, weight)?;
         Ok(self.select(sel))

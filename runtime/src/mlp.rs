@@ -147,20 +147,19 @@ pub fn forward_blend<const W: usize>(
         check_len(p.len(), arch.param_count(), Error::ParamCount)?;
     }
     let Scratch { input: _, bufs, term } = scratch;
-    run(arch, params, coords, input, output, bufs, term);
+    output.copy_from_slice(run(arch, params, coords, input, bufs, term));
     Ok(())
 }
 
-/// The forward pass proper, on checked inputs.
-fn run<const W: usize>(
+/// The forward pass proper, on checked inputs; the outputs are left in one of `bufs`.
+fn run<'b, const W: usize>(
     arch: &Architecture,
     params: &[&[f32]],
     coords: &[f32],
     input: &[f32],
-    output: &mut [f32],
-    bufs: &mut [[f32; W]; 2],
+    bufs: &'b mut [[f32; W]; 2],
     term: &mut [f32; W],
-) {
+) -> &'b mut [f32] {
     let [a, b] = bufs;
     let (mut x, mut y): (&mut [f32; W], &mut [f32; W]) = (a, b);
     let mut offset = 0;
@@ -181,7 +180,7 @@ fn run<const W: usize>(
         core::mem::swap(&mut x, &mut y);
         offset += len;
     }
-    output.copy_from_slice(&x[..arch.output()]);
+    &mut x[..arch.output()]
 }
 
 fn check_len(got: usize, expected: usize, err: fn(usize, usize) -> Error) -> Result<(), Error> {
@@ -285,8 +284,14 @@ pub fn act_blend<const W: usize>(
     for (p, r) in params.iter_mut().zip(records) {
         *p = &r[2 * obs_dim..];
     }
-    run(arch, &params[..records.len()], coords, input, action, bufs, term);
-    scale_action(shape, action);
+    let out = run(arch, &params[..records.len()], coords, input, bufs, term);
+    scale_action(shape, out);
+    // Parameters that overflow for this observation give inf or NaN; such an action never reaches
+    // the caller (FORMAT.md §10), whose buffer keeps its previous (safe) values.
+    if let Some(index) = out.iter().position(|a| !a.is_finite()) {
+        return Err(Error::NonFiniteAction { index });
+    }
+    action.copy_from_slice(out);
     Ok(())
 }
 
@@ -299,16 +304,21 @@ fn normalise(obs: &[f32], input: &mut [f32], clip: f32, stats: impl Fn(usize) ->
             return Err(Error::NonFiniteObservation { index: i });
         }
         let (mean, inv_std) = stats(i);
-        *x = ((o - mean) * inv_std).clamp(-clip, clip);
+        // NaN only as ∞·0: `o − mean` overflowed where the feature is ignored (σ⁻¹ = 0), or a
+        // blended σ⁻¹ overflowed where `o = mean`; either way the feature contributes 0.
+        let v = (o - mean) * inv_std;
+        *x = if v.is_nan() { 0.0 } else { v.clamp(-clip, clip) };
     }
     Ok(())
 }
 
-/// Maps MLP outputs in (about) `[-1, 1]` to `[low, high]`: `mid + y·half`, exact for the usual
+/// Maps MLP outputs in (about) `[-1, 1]` to `[low, high]`: `mid + y·half` with
+/// `mid = 0.5·lo + 0.5·hi` and `half = 0.5·hi − 0.5·lo` (halved first, so that no finite bounds
+/// overflow; the same values as `(lo + hi)/2` and `(hi − lo)/2` otherwise), exact for the usual
 /// `[-1, 1]` bounds.
 fn scale_action(shape: &PolicyShape<'_>, action: &mut [f32]) {
     for ((a, &lo), &hi) in action.iter_mut().zip(shape.action_low).zip(shape.action_high) {
         let y = if shape.action_clip { a.clamp(-1.0, 1.0) } else { *a };
-        *a = 0.5 * (lo + hi) + y * (0.5 * (hi - lo));
+        *a = (0.5 * lo + 0.5 * hi) + y * (0.5 * hi - 0.5 * lo);
     }
 }

@@ -316,7 +316,7 @@ fn rays_across_a_front_meet_it_where_scaled_objectives_are_proportional_to_the_p
             }
             let w: Vec<f32> = w.iter().map(|v| (v / total) as f32).collect();
             let sel = rt.set_preference(&w).unwrap().clone();
-            if sel.distance > pgmorl_runtime::select::MEET_TOLERANCE {
+            if sel.distance > 1e-5 {
                 // Only m = 3 can miss: a convex combination of all anchors may fall outside the
                 // triangulated patch near its curved edge.
                 assert_eq!(m, 3, "a ray inside a 2-objective chain must meet it: {w:?} {sel:?}");

@@ -1,6 +1,6 @@
 //! Like `decode`, but the input's length field and CRC are repaired first, so mutations get past the
 //! checksum and exercise every later check of the decoder and the runtime behind it. Seed it with
-//! `../tests/data` (a valid file).
+//! `../families-format/tests/data` (a valid file).
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;

@@ -114,6 +114,12 @@ pub enum TrainerError {
         /// What is wrong.
         reason: String,
     },
+    /// The Pareto analysis cannot run on its input; the message says why.
+    #[error("analysis: {reason}")]
+    Analysis {
+        /// Why.
+        reason: String,
+    },
     /// Training diverged (a non-finite loss or parameter).
     #[error("training diverged at iteration {iteration}: {what} is not finite")]
     Diverged {

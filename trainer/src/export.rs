@@ -39,24 +39,77 @@ pub fn family_file(
 /// Encodes families of trained policies (each family a non-empty list of anchors) as one family file.
 /// All policies must share the architecture, observation clip and action bounds (they are one file's
 /// [`FileSpec`]); anchors within a family are joined into a chain of edges in the order of their first
-/// objective.
+/// objective. The reference point is [`reference_point`]'s.
 pub fn families_file(
     env: &str,
     objective_names: &[&str],
     families: &[Vec<Anchor<'_>>],
 ) -> Result<Vec<u8>, TrainerError> {
-    let Some(first) = families.iter().flatten().next() else {
+    let chained: Vec<ExportFamily<'_>> = families
+        .iter()
+        .map(|family| {
+            let mut anchors = family.clone();
+            anchors.sort_by(|a, b| a.objectives[0].total_cmp(&b.objectives[0]));
+            let simplices = (1..anchors.len()).map(|i| vec![(i - 1) as u16, i as u16]).collect();
+            ExportFamily { anchors, simplices }
+        })
+        .collect();
+    encode_families(env, objective_names, &chained)
+}
+
+/// One family to encode: its anchors in the order they go into the file, and its simplices
+/// (family-local anchor indices, FORMAT.md §5.3).
+#[derive(Debug, Clone)]
+pub struct ExportFamily<'a> {
+    /// The anchors.
+    pub anchors: Vec<Anchor<'a>>,
+    /// The simplices over them.
+    pub simplices: Vec<Vec<u16>>,
+}
+
+/// The reference point of an exported file, **strictly below every anchor**: per objective, the
+/// anchors' minimum less 1 % of their range (of |minimum|, or of 1 if that is 0, when all anchors
+/// agree). Strictly below, so no anchor sits on the reference point's axes, where a preference ray
+/// cannot tell it from the reference point itself.
+pub fn reference_point(objectives: &[&[f64]]) -> Vec<f32> {
+    let m = objectives.first().map_or(0, |o| o.len());
+    (0..m)
+        .map(|j| {
+            let (lo, hi) =
+                objectives.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), o| (lo.min(o[j]), hi.max(o[j])));
+            let range = if hi > lo {
+                hi - lo
+            } else if lo != 0.0 {
+                lo.abs()
+            } else {
+                1.0
+            };
+            let r = (lo - 0.01 * range) as f32;
+            // In f32 the margin can round away for huge objectives: one step below the minimum then.
+            if r < lo as f32 { r } else { (lo as f32).next_down() }
+        })
+        .collect()
+}
+
+/// Encodes families with their simplices as one family file, reference point by
+/// [`reference_point`] over all anchors, objective scale the anchors' range.
+pub fn encode_families(
+    env: &str,
+    objective_names: &[&str],
+    families: &[ExportFamily<'_>],
+) -> Result<Vec<u8>, TrainerError> {
+    let Some(first) = families.iter().flat_map(|f| &f.anchors).next() else {
         return Err(TrainerError::Export { reason: "no policies to export".into() });
     };
     let m = first.policy.num_objectives();
     let reference = first.policy.shape(true);
     let mut data = Vec::with_capacity(families.len());
     for (f, family) in families.iter().enumerate() {
-        if family.is_empty() {
+        if family.anchors.is_empty() {
             return Err(TrainerError::Export { reason: format!("family {f} has no policies") });
         }
-        let mut anchors = Vec::with_capacity(family.len());
-        for (a, anchor) in family.iter().enumerate() {
+        let mut anchors = Vec::with_capacity(family.anchors.len());
+        for (a, anchor) in family.anchors.iter().enumerate() {
             for (what, got) in [
                 ("objective names", objective_names.len()),
                 ("objectives", anchor.objectives.len()),
@@ -95,9 +148,7 @@ pub fn families_file(
                 params: record[2 * d..].to_vec(),
             });
         }
-        anchors.sort_by(|a, b| a.objectives[0].total_cmp(&b.objectives[0]));
-        let simplices = (1..anchors.len()).map(|i| vec![(i - 1) as u16, i as u16]).collect();
-        data.push(FamilyData { anchors, simplices });
+        data.push(FamilyData { anchors, simplices: family.simplices.clone() });
     }
     // The file carries the exact observation → action map the rollouts used (clip, action bounds).
     let mut spec = FileSpec::new(env, objective_names, first.policy.architecture());
@@ -105,6 +156,11 @@ pub fn families_file(
     spec.action_low = reference.action_low.to_vec();
     spec.action_high = reference.action_high.to_vec();
     spec.action_clip = reference.action_clip;
+    // The f32 objectives as the file stores them, so the reference is below them after rounding too.
+    let stored: Vec<Vec<f64>> =
+        data.iter().flat_map(|f| &f.anchors).map(|a| a.objectives.iter().map(|&v| f64::from(v)).collect()).collect();
+    let stored: Vec<&[f64]> = stored.iter().map(Vec::as_slice).collect();
+    spec.reference_point = Some(reference_point(&stored));
     Ok(encode(&spec, &data)?)
 }
 

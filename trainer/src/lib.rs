@@ -17,9 +17,12 @@
 //!
 //! The loop itself (Algorithm 1) and the paper's baselines: [`evolution`] ([`evolution::Trainer`]),
 //! its tasks run through an [`executor::Executor`], its state in a run directory ([`run_dir`]).
+//! After it, the Pareto analysis (§3.5): [`analysis`] finds the archive's policy families (t-SNE of
+//! the parameters, k-means) and the simplices each is interpolated on.
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod analysis;
 pub mod archive;
 mod error;
 pub mod evolution;

@@ -21,6 +21,8 @@ use pgmorl_trainer::policy::MAX_WIDTH;
 use pgmorl_trainer::testing::PointMass;
 use pgmorl_trainer::{Policy, Weight, export, metrics};
 
+mod analysis_cli;
+mod export_cli;
 mod train_cli;
 
 /// `pgmorl metrics`: HV and SP of the points of a CSV file.
@@ -102,6 +104,10 @@ enum Command {
     /// prediction-guided selection, until the budget of env steps is spent. Saves the run into
     /// --out after every generation; Ctrl-C stops it, `--resume` continues it.
     Train(train_cli::Args),
+    /// The Pareto analysis of a run (paper §3.5): embed the archive's policy parameters with
+    /// t-SNE, cluster them into families with k-means, order each family along the front and cut
+    /// it into interpolation simplices; writes RUN/analysis.json for `export`.
+    Analyze(analysis_cli::Args),
     /// Hypervolume and sparsity of a point set (CSV: one point per line, one column per objective;
     /// a header line and `#` comments are skipped; objectives are maximised).
     Metrics {
@@ -150,21 +156,37 @@ enum Command {
         #[arg(long)]
         eval_episodes: Option<usize>,
     },
-    /// Combine saved policies (directories written by `mopg --out`) into one family file.
+    /// Write a family file: from a run's Pareto analysis (`pgmorl export RUN --out FILE`, after
+    /// `pgmorl analyze RUN`: anchors re-measured over --episodes, dominated ones dropped), or from
+    /// saved policies grouped by hand (`--env ENV --family DIR,DIR … --out FILE`).
     Export {
-        /// Environment the policies were trained on.
-        #[arg(long)]
-        env: String,
+        /// A run directory of `pgmorl train` holding an analysis.json.
+        #[arg(conflicts_with_all = ["env", "families", "pareto"])]
+        run: Option<PathBuf>,
+        /// Environment the policies were trained on (with --family).
+        #[arg(long, required_unless_present = "run")]
+        env: Option<String>,
         /// One family: its policy directories, comma-separated. Repeat for each family.
-        #[arg(long = "family", required = true)]
+        #[arg(long = "family", required_unless_present = "run")]
         families: Vec<String>,
-        /// The family file to write.
+        /// The family file to write (with RUN, also FILE.json: how each anchor was measured).
         #[arg(long)]
         out: PathBuf,
         /// Keep only the Pareto set: drop every policy another given policy dominates (and families
-        /// left empty).
+        /// left empty). Always on with RUN.
         #[arg(long)]
         pareto: bool,
+        /// With RUN: evaluation episodes whose mean is each anchor's predicted objectives.
+        #[arg(long, default_value_t = 10, conflicts_with = "families")]
+        episodes: usize,
+        /// With RUN: seed of those episodes (default: the run's evaluation seed, so the first
+        /// episodes are the ones its archive measured).
+        #[arg(long, conflicts_with = "families")]
+        seed: Option<u64>,
+        /// With RUN: evaluate from PGMORL's deterministic reset (no initial-state noise; planar
+        /// robots), for comparisons with the paper.
+        #[arg(long, conflicts_with = "families")]
+        deterministic_reset: bool,
     },
     /// Run a family file through the runtime in an environment.
     Eval {
@@ -245,6 +267,7 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<std::process::ExitCode> {
     match cli.command {
         Command::Train(args) => return train_cli::run(args),
+        Command::Analyze(args) => return analysis_cli::run(args),
         Command::Metrics { points, reference, columns } => {
             metrics_of_file(&points, reference.as_deref(), columns.as_deref())?
         }
@@ -321,7 +344,11 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 println!("family file written to {}", path.display());
             }
         }
-        Command::Export { env, families, out, pareto } => {
+        Command::Export { run: Some(run), out, episodes, seed, deterministic_reset, .. } => {
+            export_cli::from_run(export_cli::FromRun { run: &run, out: &out, episodes, seed, deterministic_reset })?
+        }
+        Command::Export { env, families, out, pareto, .. } => {
+            let env = env.ok_or_else(|| usage("--env is required with --family"))?;
             let spec = make_env(&env).with_context(|| format!("--env {env}"))?.spec().clone();
             let mut loaded: Vec<Vec<(PathBuf, Policy, mopg::Report, Weight)>> = Vec::new();
             for family in &families {

@@ -393,6 +393,45 @@ pub fn evaluate_counted(
     episodes: usize,
     seed: u64,
 ) -> Result<(Vec<f64>, u64), TrainerError> {
+    let mut total: Vec<f64> = Vec::new();
+    // One running sum over every step of every episode (the order every archived F(π) was made in).
+    let steps = run_episodes(policy, make_env, episodes, seed, |_, rewards| {
+        total.resize(rewards.len(), 0.0);
+        for (t, r) in total.iter_mut().zip(rewards) {
+            *t += f64::from(*r);
+        }
+    })?;
+    total.resize(policy.num_objectives(), 0.0);
+    Ok((total.into_iter().map(|t| t / episodes.max(1) as f64).collect(), steps))
+}
+
+/// The returns of each of the `episodes` evaluation episodes of [`evaluate`] (same episodes, same
+/// seeds), one vector of objectives per episode.
+pub fn evaluate_each(
+    policy: &Policy,
+    make_env: &EnvMaker,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<Vec<f64>>, TrainerError> {
+    let mut each = vec![vec![0.0f64; policy.num_objectives()]; episodes.max(1)];
+    run_episodes(policy, make_env, episodes, seed, |ep, rewards| {
+        for (t, r) in each[ep].iter_mut().zip(rewards) {
+            *t += f64::from(*r);
+        }
+    })?;
+    Ok(each)
+}
+
+/// Runs the deterministic evaluation episodes (policy mean through the runtime MLP, episode `ep`
+/// reset with `eval_seed(seed, ep)`), handing every step's rewards to `on_step(ep, rewards)`;
+/// returns the number of steps.
+fn run_episodes(
+    policy: &Policy,
+    make_env: &EnvMaker,
+    episodes: usize,
+    seed: u64,
+    mut on_step: impl FnMut(usize, &[f32]),
+) -> Result<u64, TrainerError> {
     let mut env = make_env()?;
     let mut steps = 0u64;
     let spec = env.spec().clone();
@@ -400,7 +439,6 @@ pub fn evaluate_counted(
     let shape = policy.shape(true);
     let mut scratch = Scratch::new();
     let mut action = vec![0.0; spec.act_dim];
-    let mut total = vec![0.0f64; spec.num_objectives];
     for ep in 0..episodes.max(1) {
         let mut obs = env.reset(eval_seed(seed, ep));
         // The horizon bounds the loop even for an environment that never reports the end.
@@ -408,16 +446,14 @@ pub fn evaluate_counted(
             pgmorl_runtime::mlp::act(&shape, &record, &obs, &mut action, &mut scratch)?;
             let step = env.step(&action)?;
             steps += 1;
-            for (t, r) in total.iter_mut().zip(&step.rewards) {
-                *t += f64::from(*r);
-            }
+            on_step(ep, &step.rewards);
             obs = step.obs;
             if step.terminated || step.truncated {
                 break;
             }
         }
     }
-    Ok((total.into_iter().map(|t| t / episodes.max(1) as f64).collect(), steps))
+    Ok(steps)
 }
 
 /// The initial-state seed of evaluation episode `episode` for a run seeded with `seed`.

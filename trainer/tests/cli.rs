@@ -136,3 +136,86 @@ fn metrics_of_a_point_file() {
     assert_eq!(pgmorl(&["metrics", path.to_str().unwrap(), "--ref", "0,0,0"]).status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn export_of_an_analysed_run_keeps_its_promises() {
+    let dir = scratch("export-run");
+    let run = dir.join("run");
+    let run_s = run.to_str().unwrap();
+    let o = pgmorl(&["train", "--env", "point-mass", "--seed", "3", "--out", run_s]);
+    assert!(o.status.success(), "{}", text(&o));
+    let file = dir.join("set.pgmf");
+    let file_s = file.to_str().unwrap();
+    // No analysis yet: one line that says what to run.
+    let o = pgmorl(&["export", run_s, "--out", file_s]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("pgmorl analyze"), "{}", text(&o));
+    // An analysis by hand (`pgmorl analyze` has its own tests): the archive split in two families.
+    let checkpoint: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).unwrap()).unwrap();
+    let mut archive: Vec<(u64, Vec<f64>)> = checkpoint["archive"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            let objectives = a["objectives"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            (a["policy"].as_u64().unwrap(), objectives)
+        })
+        .collect();
+    assert!(archive.len() >= 2, "the tiny run should archive several policies");
+    archive.sort_by(|a, b| a.1[0].total_cmp(&b.1[0]));
+    let half = archive.len() / 2;
+    let family = |part: &[(u64, Vec<f64>)]| {
+        let ids: Vec<u64> = part.iter().map(|a| a.0).collect();
+        let simplices: Vec<[u16; 2]> = (1..ids.len() as u16).map(|i| [i - 1, i]).collect();
+        serde_json::json!({ "anchors": ids, "simplices": simplices })
+    };
+    let analysis = serde_json::json!({
+        "format": "pgmorl-analysis/1",
+        "families": [family(&archive[..half]), family(&archive[half..])],
+    });
+    std::fs::write(run.join("analysis.json"), analysis.to_string()).unwrap();
+    // With the run's own number of evaluation episodes and seed, the measured objectives are the
+    // archived ones: the file promises what the run measured.
+    let episodes = checkpoint["config"]["mopg"]["eval_episodes"].as_u64().unwrap().to_string();
+    let o = pgmorl(&["export", run_s, "--out", file_s, "--episodes", &episodes]);
+    assert!(o.status.success(), "{}", text(&o));
+    let bytes = pgmorl_format::AlignedBytes::new(&std::fs::read(&file).unwrap());
+    let parsed = pgmorl_format::FamilyFile::parse(bytes.as_bytes()).unwrap();
+    let sidecar: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("set.pgmf.json")).unwrap()).unwrap();
+    assert_eq!(sidecar["episodes"].as_u64().unwrap().to_string(), episodes);
+    let rows = sidecar["anchors"].as_array().unwrap();
+    assert_eq!(rows.len(), parsed.num_anchors());
+    let r = parsed.reference_point();
+    for a in 0..parsed.num_anchors() {
+        let f = parsed.anchor(a).unwrap().objectives;
+        // Strictly below every anchor, and no anchor dominated by another.
+        assert!(f.iter().zip(r).all(|(f, r)| f > r), "anchor {a}: {f:?} against reference {r:?}");
+        for b in 0..parsed.num_anchors() {
+            let g = parsed.anchor(b).unwrap().objectives;
+            assert!(!(g.iter().zip(f).all(|(g, f)| g >= f) && g != f), "anchor {b} dominates anchor {a}");
+        }
+    }
+    for row in rows {
+        let measured: Vec<f64> = row["objectives"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let archived: Vec<f64> = row["archived"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        for (m, a) in measured.iter().zip(&archived) {
+            assert!(
+                (m - a).abs() <= 1e-9 * a.abs().max(1.0),
+                "the run's own episodes give the archived F(π): {measured:?} {archived:?}"
+            );
+        }
+    }
+    // A policy the archive does not hold, and a deterministic reset the test problem lacks.
+    let mut bad = analysis.clone();
+    bad["families"][0]["anchors"][0] = serde_json::json!(999_999);
+    std::fs::write(run.join("analysis.json"), bad.to_string()).unwrap();
+    let o = pgmorl(&["export", run_s, "--out", file_s]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    std::fs::write(run.join("analysis.json"), analysis.to_string()).unwrap();
+    let o = pgmorl(&["export", run_s, "--out", file_s, "--deterministic-reset"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1, "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -83,20 +83,8 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     }
     let env = state.env.clone();
     let spec = make_env(&env).map_err(|e| usage(format!("the run's env {env}: {e}")))?.spec().clone();
-    if args.deterministic_reset && PlanarEnv::new(&env).is_err() {
-        return Err(usage(format!("--deterministic-reset: {env} has no deterministic reset (the planar robots have)")));
-    }
     let deterministic = args.deterministic_reset;
-    let maker_env = env.clone();
-    let maker = move || -> Result<Box<dyn MoEnv>, EnvError> {
-        if deterministic {
-            let mut e = PlanarEnv::new(&maker_env)?;
-            e.set_reset_noise(0.0, 0.0);
-            Ok(Box::new(e))
-        } else {
-            make_env(&maker_env)
-        }
-    };
+    let maker = env_maker(&env, deterministic)?;
     // Default: the run's own evaluation seed, so the first episodes are those the archive measured.
     let seed = args.seed.unwrap_or_else(|| evolution::eval_seed(state.seed));
     let m = spec.num_objectives;
@@ -231,6 +219,24 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     );
     println!("how each anchor was measured: {}", side.display());
     Ok(())
+}
+
+/// The environment maker of an evaluation: `env` as registered, or with PGMORL's deterministic reset
+/// (no initial-state noise; only the planar robots have it, a usage error otherwise).
+pub fn env_maker(env: &str, deterministic: bool) -> Result<impl Fn() -> Result<Box<dyn MoEnv>, EnvError> + use<>> {
+    if deterministic && PlanarEnv::new(env).is_err() {
+        return Err(usage(format!("--deterministic-reset: {env} has no deterministic reset (the planar robots have)")));
+    }
+    let env = env.to_owned();
+    Ok(move || -> Result<Box<dyn MoEnv>, EnvError> {
+        if deterministic {
+            let mut e = PlanarEnv::new(&env)?;
+            e.set_reset_noise(0.0, 0.0);
+            Ok(Box::new(e))
+        } else {
+            make_env(&env)
+        }
+    })
 }
 
 /// `FILE.json` beside `FILE`.

@@ -24,6 +24,7 @@ use pgmorl_trainer::{Policy, Weight, export, metrics};
 mod analysis_cli;
 mod export_cli;
 mod train_cli;
+mod verify_cli;
 
 /// `pgmorl metrics`: HV and SP of the points of a CSV file.
 fn metrics_of_file(path: &std::path::Path, reference: Option<&str>, columns: Option<&str>) -> Result<()> {
@@ -188,6 +189,10 @@ enum Command {
         #[arg(long, conflicts_with = "families")]
         deterministic_reset: bool,
     },
+    /// Check a family file's promise: run the runtime's blended policy at points sampled along
+    /// the continuous front, at the anchors (the noise floor) and across families, and report the
+    /// relative errors between achieved and predicted objectives.
+    Verify(verify_cli::Args),
     /// Run a family file through the runtime in an environment.
     Eval {
         /// The family file.
@@ -267,6 +272,7 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<std::process::ExitCode> {
     match cli.command {
         Command::Train(args) => return train_cli::run(args),
+        Command::Verify(args) => verify_cli::run(args)?,
         Command::Analyze(args) => return analysis_cli::run(args),
         Command::Metrics { points, reference, columns } => {
             metrics_of_file(&points, reference.as_deref(), columns.as_deref())?

@@ -207,6 +207,23 @@ fn export_of_an_analysed_run_keeps_its_promises() {
             );
         }
     }
+    // `verify` runs the runtime at the anchors and at points along the file's front.
+    let o = pgmorl(&["verify", file_s, "--env", "point-mass", "--points", "6", "--episodes", "2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("anchors alone") && out.contains("relative error over"), "{out}");
+    if parsed.family(0).unwrap().num_simplices() + parsed.family(1).map_or(0, |f| f.num_simplices()) > 0 {
+        assert!(out.contains("relative error over 6 points"), "{out}");
+    }
+    for args in [
+        vec!["verify", file_s, "--env", "hopper"],
+        vec!["verify", "/nonexistent.pgmf", "--env", "point-mass"],
+        vec!["verify", file_s, "--env", "point-mass", "--episodes", "0"],
+    ] {
+        let o = pgmorl(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1, "{args:?}: {}", text(&o));
+    }
     // A policy the archive does not hold, and a deterministic reset the test problem lacks.
     let mut bad = analysis.clone();
     bad["families"][0]["anchors"][0] = serde_json::json!(999_999);

@@ -2,8 +2,8 @@
 // checks the firmware's actions (`include!`d by both), so the two always use the same bytes.
 //
 // The controller runs two files: a trained one (committed, made by `scripts/firmware-family`:
-// two families of three non-dominated Hopper policies from a `pgmorl train` archive, with an
-// observation trace recorded from an episode it ran)
+// the policy families of a `pgmorl train` run on Hopper, from `pgmorl analyze` and `pgmorl export`,
+// with an observation trace recorded from an episode it ran)
 // and a synthetic Ant-sized one (three families of four anchors: richer geometry, a bigger network).
 // `PGMORL_FAMILY_FILE=path` (and `PGMORL_TRACE=path`, a CSV of observations) replace the trained one.
 

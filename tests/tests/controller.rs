@@ -1,8 +1,9 @@
 //! Host-simulated controllers: a family file, loaded by the runtime, drives a simulated robot.
 //!
-//! Until the trainer exists the files are synthetic (random policies of the right shape), so these
-//! tests check the plumbing a deployed controller relies on — shapes, bounds, preference switches in
-//! the middle of an episode, determinism — not how well the robot walks.
+//! Synthetic files (random policies of the right shape) check the plumbing a deployed controller
+//! relies on for every robot — shapes, bounds, preference switches in the middle of an episode,
+//! determinism; the trained Hopper file the firmware embeds checks that the robot achieves what the
+//! file predicts.
 
 use pgmorl_envs::MoEnv;
 use pgmorl_format::synthetic::Synthetic;
@@ -97,4 +98,95 @@ fn a_controlled_episode_is_deterministic() {
     let first = episode(env.as_mut(), &mut rt, None, 5, 300);
     let second = episode(env.as_mut(), &mut rt, None, 5, 300);
     assert_eq!(first, second);
+}
+
+/// Mean returns of `k` full episodes of `rt` at its current point (reset seeds `seed + e`).
+fn mean_returns(env: &mut dyn MoEnv, rt: &mut Runtime<'_, '_, 376>, k: u64, seed: u64) -> Vec<f64> {
+    let spec = env.spec().clone();
+    let mut total = vec![0.0f64; spec.num_objectives];
+    let mut action = vec![0.0f32; spec.act_dim];
+    for e in 0..k {
+        let mut obs = env.reset(seed + e);
+        for _ in 0..spec.horizon {
+            rt.act(&obs, &mut action).unwrap();
+            let step = env.step(&action).unwrap();
+            for (t, r) in total.iter_mut().zip(&step.rewards) {
+                *t += f64::from(*r);
+            }
+            obs = step.obs;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+    }
+    total.iter().map(|t| t / k as f64).collect()
+}
+
+fn relative_error(achieved: &[f64], predicted: &[f32]) -> f64 {
+    let diff: f64 = achieved.iter().zip(predicted).map(|(a, &p)| (a - f64::from(p)).powi(2)).sum();
+    let norm: f64 = predicted.iter().map(|&p| f64::from(p).powi(2)).sum();
+    (diff / norm).sqrt()
+}
+
+/// The trained file the firmware embeds (`firmware-example/families/hopper.pgmf`, made by
+/// `scripts/firmware-family`: `pgmorl train` on Hopper, `pgmorl analyze`, `pgmorl export RUN`, every
+/// anchor's objectives the mean of 10 evaluation episodes) keeps its promise on the simulated Hopper:
+/// at the ray through each anchor and through the midpoint of each segment, the objectives achieved
+/// over 5 episodes (other seeds than the export's) are within 5 % (Euclidean, relative) of what the
+/// file predicts there (measured with the committed file: 0.12–1.62 % over the 8 preferences; `pgmorl
+/// verify` prints the same kind of table for any file). A preference switch in the
+/// middle of an episode moves the controller to the other end of the front without a fault.
+#[test]
+fn a_trained_file_keeps_its_promise_on_the_simulated_hopper() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware-example/families/hopper.pgmf");
+    let bytes = AlignedBytes::read(path).unwrap();
+    let file = FamilyFile::parse(bytes.as_bytes()).unwrap();
+    let mut env = pgmorl_envs::make("hopper").unwrap();
+    assert_eq!((file.obs_dim(), file.act_dim()), (env.spec().obs_dim, env.spec().act_dim));
+    let mut rt = Runtime::<376>::streamed(file).unwrap();
+    let scaled = |f: &[f32]| -> Vec<f32> {
+        f.iter().zip(file.reference_point()).zip(file.objective_scale()).map(|((f, r), s)| (f - r) / s).collect()
+    };
+    // Preferences: the ray through every anchor, and through the midpoint of every segment.
+    let mut preferences: Vec<Vec<f32>> =
+        (0..file.num_anchors()).map(|a| scaled(file.anchor(a).unwrap().objectives)).collect();
+    for family in file.families() {
+        for s in 0..family.num_simplices() {
+            let v = family.simplex(s).unwrap();
+            let (a, b) =
+                (family.anchor(v.vertices()[0] as usize).unwrap(), family.anchor(v.vertices()[1] as usize).unwrap());
+            let mid: Vec<f32> = a.objectives.iter().zip(b.objectives).map(|(x, y)| 0.5 * (x + y)).collect();
+            preferences.push(scaled(&mid));
+        }
+    }
+    assert!(preferences.len() >= 4, "the trained file should have several anchors and segments");
+    for w in &preferences {
+        let predicted = rt.set_preference(w).unwrap().objectives.to_vec();
+        let achieved = mean_returns(env.as_mut(), &mut rt, 5, 1000);
+        let error = relative_error(&achieved, &predicted);
+        assert!(
+            error < 0.05,
+            "preference {w:?}: achieved {achieved:?}, predicted {predicted:?} ({:.2} %)",
+            100.0 * error
+        );
+    }
+    // A switch from the speed end to the height end of the front halfway through an episode.
+    let speed = scaled(file.anchor(file.num_anchors() - 1).unwrap().objectives);
+    let height = scaled(file.anchor(0).unwrap().objectives);
+    let first = rt.set_preference(&speed).unwrap().clone();
+    let mut obs = env.reset(7);
+    let mut action = vec![0.0f32; env.spec().act_dim];
+    for t in 0..env.spec().horizon {
+        if t == env.spec().horizon / 2 {
+            let second = rt.set_preference(&height).unwrap();
+            assert_ne!(second.anchors, first.anchors, "the switch must move the controller");
+        }
+        rt.act(&obs, &mut action).unwrap();
+        assert!(action.iter().all(|a| a.is_finite() && (-1.0..=1.0).contains(a)), "{action:?}");
+        let step = env.step(&action).unwrap();
+        obs = step.obs;
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
 }

@@ -69,6 +69,8 @@ def main():
     p.add_argument("--budget", default=None,
                    help="training env steps per run, or PROBLEM=STEPS,... (default: the problem's)")
     p.add_argument("--config", default=None, help="TOML settings for every run, or PROBLEM=FILE,...")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: report the runs that exist (unfinished ones marked)")
     p.add_argument("--share-warmup", action="store_true",
                    help="one warm-up per problem and seed, forked for every algorithm (--from-warmup)")
     p.add_argument("--time-limit", default=None, help="minutes per invocation of each run")
@@ -93,7 +95,11 @@ def main():
                     continue  # PFA is a 2-objective method
                 run = os.path.join(args.out, problem, f"{algo}-{seed}")
                 state = finished(run)
-                if state is None and args.share_warmup:
+                cmd = None
+                if args.report_only:
+                    if state is None:
+                        continue
+                elif state is None and args.share_warmup:
                     # One warm-up per (problem, seed), paused right after it; every algorithm
                     # forks from it (`--from-warmup`), which gives the run it would make alone.
                     warmup = os.path.join(args.out, problem, f"warmup-{seed}")
@@ -107,8 +113,6 @@ def main():
                     cmd = new_run(args.pgmorl, problem, algo, seed, run, budgets, configs)
                 elif not state:
                     cmd = [args.pgmorl, "train", "--resume", run]
-                else:
-                    cmd = None
                 if cmd:
                     run_cmd(cmd)
                 with open(os.path.join(run, "metrics.csv")) as f:

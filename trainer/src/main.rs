@@ -23,6 +23,7 @@ use pgmorl_trainer::{Policy, Weight, export, metrics};
 
 mod analysis_cli;
 mod export_cli;
+mod plot_cli;
 mod train_cli;
 mod verify_cli;
 
@@ -193,6 +194,9 @@ enum Command {
     /// the continuous front, at the anchors (the noise floor) and across families, and report the
     /// relative errors between achieved and predicted objectives.
     Verify(verify_cli::Args),
+    /// Pictures (SVG and PNG) of a run — its Pareto front with families and their curves, the
+    /// t-SNE embedding, HV and SP against env steps — or of an experiment's learning curves.
+    Plot(plot_cli::Args),
     /// Run a family file through the runtime in an environment.
     Eval {
         /// The family file.
@@ -273,6 +277,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
     match cli.command {
         Command::Train(args) => return train_cli::run(args),
         Command::Verify(args) => verify_cli::run(args)?,
+        Command::Plot(args) => plot_cli::run(args)?,
         Command::Analyze(args) => return analysis_cli::run(args),
         Command::Metrics { points, reference, columns } => {
             metrics_of_file(&points, reference.as_deref(), columns.as_deref())?

@@ -236,3 +236,45 @@ fn export_of_an_analysed_run_keeps_its_promises() {
     assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1, "{}", text(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn plot_a_run_and_learning_curves() {
+    let dir = scratch("plot");
+    let run = dir.join("run");
+    let run_s = run.to_str().unwrap();
+    assert!(pgmorl(&["train", "--env", "point-mass", "--seed", "2", "--out", run_s]).status.success());
+    let o = pgmorl(&["plot", run_s]);
+    assert!(o.status.success(), "{}", text(&o));
+    for stem in ["front", "hypervolume", "sparsity"] {
+        for ext in ["svg", "png"] {
+            let path = run.join("plots").join(format!("{stem}.{ext}"));
+            let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(bytes.len() > 1000, "{} is nearly empty", path.display());
+            if ext == "png" {
+                assert_eq!(&bytes[..4], b"\x89PNG");
+            }
+        }
+    }
+    // With the analysis: the embedding too.
+    assert!(pgmorl(&["analyze", run_s]).status.success());
+    let o = pgmorl(&["plot", run_s, "--out", dir.join("p").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(dir.join("p/embedding.png").is_file() && dir.join("p/front.svg").is_file());
+    // Learning curves of an experiment, and a malformed file.
+    let curves = dir.join("curves.csv");
+    std::fs::write(
+        &curves,
+        "problem,algo,seed,generation,train_steps,hypervolume,sparsity\n\
+         hopper,pgmorl,1,0,100,5.0,1.0\nhopper,pgmorl,1,1,200,6.0,1.0\nhopper,ra,1,0,100,5.0,2.0\nhopper,ra,1,1,200,5.5,2.0\n",
+    )
+    .unwrap();
+    let o = pgmorl(&["plot", "--curves", curves.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(dir.join("hv-hopper.png").is_file() && dir.join("hv-hopper.svg").is_file());
+    std::fs::write(&curves, "problem,algo\nhopper,pgmorl\n").unwrap();
+    let o = pgmorl(&["plot", "--curves", curves.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let o = pgmorl(&["plot", "/nonexistent-run"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

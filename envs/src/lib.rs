@@ -90,6 +90,11 @@ pub trait MoEnv: Send {
     fn reset(&mut self, seed: u64) -> Vec<f32>;
     /// Applies `action` (clipped to `[-1, 1]`) for one control step.
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError>;
+    /// Switches to a deterministic reset (no initial-state noise, as PGMORL's reference code), from
+    /// the next [`MoEnv::reset`] on, if the environment has one; returns whether it has.
+    fn set_deterministic_reset(&mut self) -> bool {
+        false
+    }
 }
 
 /// Names accepted by [`make`].

@@ -483,6 +483,13 @@ impl<'a> Trainer<'a> {
         let spec = make_env()?.spec().clone();
         let m = spec.num_objectives;
         config.validate(m, algo)?;
+        if config.mopg.eval_deterministic_reset && !make_env()?.set_deterministic_reset() {
+            return Err(TrainerError::Config(crate::ConfigError {
+                field: "mopg.eval_deterministic_reset",
+                value: "true".into(),
+                reason: "false: this environment has no deterministic reset (the planar robots have)",
+            }));
+        }
         if config.mopg.total_iterations.is_none() {
             config.mopg.total_iterations = Some(config.schedule_length(m));
         }

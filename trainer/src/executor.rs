@@ -104,12 +104,13 @@ pub fn run_task(mut spec: TaskSpec, ctx: &TaskContext<'_>) -> TaskOutcome {
         stats: Vec::new(),
         end: TaskEnd::Completed,
     };
-    let episodes = ctx.mopg.eval_episodes;
+    let (episodes, deterministic) = (ctx.mopg.eval_episodes, ctx.mopg.eval_deterministic_reset);
     let result = (|| -> Result<bool, TrainerError> {
         outcome.before = match spec.policy.meta().objectives.clone() {
             Some(f) => f,
             None => {
-                let (f, steps) = mopg::evaluate_counted(&spec.policy, ctx.make_env, episodes, ctx.eval_seed)?;
+                let (f, steps) =
+                    mopg::evaluate_counted(&spec.policy, ctx.make_env, episodes, ctx.eval_seed, deterministic)?;
                 outcome.eval_steps += steps;
                 f
             }
@@ -132,7 +133,7 @@ pub fn run_task(mut spec: TaskSpec, ctx: &TaskContext<'_>) -> TaskOutcome {
                     (ctx.on_iteration)(s.env_steps as u64, 0);
                     return Err(TrainerError::Diverged { iteration: s.iteration, what: "parameter" });
                 }
-                let (f, steps) = mopg::evaluate_counted(policy, ctx.make_env, episodes, ctx.eval_seed)?;
+                let (f, steps) = mopg::evaluate_counted(policy, ctx.make_env, episodes, ctx.eval_seed, deterministic)?;
                 outcome.eval_steps += steps;
                 (ctx.on_iteration)(s.env_steps as u64, steps);
                 if f.iter().any(|v| !v.is_finite()) {

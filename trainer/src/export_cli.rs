@@ -83,7 +83,8 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     }
     let env = state.env.clone();
     let spec = make_env(&env).map_err(|e| usage(format!("the run's env {env}: {e}")))?.spec().clone();
-    let deterministic = args.deterministic_reset;
+    // A run evaluated from the deterministic reset is exported the same way.
+    let deterministic = args.deterministic_reset || state.config.mopg.eval_deterministic_reset;
     let maker = env_maker(&env, deterministic)?;
     // Default: the run's own evaluation seed, so the first episodes are those the archive measured.
     let seed = args.seed.unwrap_or_else(|| evolution::eval_seed(state.seed));

@@ -54,6 +54,10 @@ pub struct MopgConfig {
     pub reward_clip: f64,
     /// Deterministic episodes per objective evaluation F(π) (1; Humanoid 6).
     pub eval_episodes: usize,
+    /// Evaluate from the environment's deterministic reset (no initial-state noise), as the
+    /// reference code's environments reset (false: the environment's noisy reset, each evaluation
+    /// episode on its own seed). Only environments that have one accept it (the planar robots).
+    pub eval_deterministic_reset: bool,
     /// Actor hidden widths for new policies (64, 64).
     pub actor_hidden: Vec<usize>,
     /// Critic hidden widths for new policies (64, 64).
@@ -79,6 +83,7 @@ impl Default for MopgConfig {
             minibatches: 32,
             reward_clip: 10.0,
             eval_episodes: 1,
+            eval_deterministic_reset: false,
             actor_hidden: vec![64, 64],
             critic_hidden: vec![64, 64],
         }
@@ -252,7 +257,8 @@ pub fn run_with_progress(
     config.validate()?;
     check_dims(policy, weight, make_env()?.spec())?;
     // F before, with the normaliser as handed in (the rollout's first observations update it).
-    let objectives_before = evaluate(policy, make_env, config.eval_episodes, seed)?;
+    let objectives_before =
+        evaluate_counted(policy, make_env, config.eval_episodes, seed, config.eval_deterministic_reset)?.0;
     let mut i = 0;
     let stats = iterate(policy, weight, iterations, config, seed, None, make_env, &mut |s, _| {
         progress(s, i);
@@ -262,7 +268,7 @@ pub fn run_with_progress(
     let objectives_after = if stats.is_empty() {
         objectives_before.clone()
     } else {
-        evaluate(policy, make_env, config.eval_episodes, seed)?
+        evaluate_counted(policy, make_env, config.eval_episodes, seed, config.eval_deterministic_reset)?.0
     };
     policy.meta_mut().objectives = Some(objectives_after.clone());
     Ok(Report { weight: weight.as_slice().to_vec(), objectives_before, objectives_after, iterations: stats })
@@ -383,19 +389,21 @@ fn check_dims(policy: &Policy, weight: &Weight, spec: &pgmorl_envs::EnvSpec) -> 
 /// the frozen observation normaliser) of the undiscounted sum of raw rewards. Episode seeds come
 /// from `seed` alone, so F before and after a run are measured on the same episodes.
 pub fn evaluate(policy: &Policy, make_env: &EnvMaker, episodes: usize, seed: u64) -> Result<Vec<f64>, TrainerError> {
-    Ok(evaluate_counted(policy, make_env, episodes, seed)?.0)
+    Ok(evaluate_counted(policy, make_env, episodes, seed, false)?.0)
 }
 
 /// [`evaluate`], also returning the number of environment steps the episodes took.
+/// With `deterministic`, from the environment's deterministic reset (an error if it has none).
 pub fn evaluate_counted(
     policy: &Policy,
     make_env: &EnvMaker,
     episodes: usize,
     seed: u64,
+    deterministic: bool,
 ) -> Result<(Vec<f64>, u64), TrainerError> {
     let mut total: Vec<f64> = Vec::new();
     // One running sum over every step of every episode (the order every archived F(π) was made in).
-    let steps = run_episodes(policy, make_env, episodes, seed, |_, rewards| {
+    let steps = run_episodes(policy, make_env, episodes, seed, deterministic, |_, rewards| {
         total.resize(rewards.len(), 0.0);
         for (t, r) in total.iter_mut().zip(rewards) {
             *t += f64::from(*r);
@@ -414,7 +422,7 @@ pub fn evaluate_each(
     seed: u64,
 ) -> Result<Vec<Vec<f64>>, TrainerError> {
     let mut each = vec![vec![0.0f64; policy.num_objectives()]; episodes.max(1)];
-    run_episodes(policy, make_env, episodes, seed, |ep, rewards| {
+    run_episodes(policy, make_env, episodes, seed, false, |ep, rewards| {
         for (t, r) in each[ep].iter_mut().zip(rewards) {
             *t += f64::from(*r);
         }
@@ -430,9 +438,17 @@ fn run_episodes(
     make_env: &EnvMaker,
     episodes: usize,
     seed: u64,
+    deterministic: bool,
     mut on_step: impl FnMut(usize, &[f32]),
 ) -> Result<u64, TrainerError> {
     let mut env = make_env()?;
+    if deterministic && !env.set_deterministic_reset() {
+        return Err(TrainerError::Config(crate::ConfigError {
+            field: "eval_deterministic_reset",
+            value: "true".into(),
+            reason: "false: this environment has no deterministic reset (the planar robots have)",
+        }));
+    }
     let mut steps = 0u64;
     let spec = env.spec().clone();
     let record = policy.record()?;

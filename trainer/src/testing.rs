@@ -13,6 +13,8 @@ pub struct PointMass {
     spec: EnvSpec,
     state: [f32; 4],
     t: usize,
+    /// Start every episode at rest at the origin (no reset noise).
+    deterministic: bool,
 }
 
 /// Velocity decay per step: the velocity follows the force with a lag of about 5 steps.
@@ -33,6 +35,7 @@ impl PointMass {
             },
             state: [0.0; 4],
             t: 0,
+            deterministic: false,
         }
     }
 
@@ -70,9 +73,15 @@ impl MoEnv for PointMass {
 
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         let mut rng = Rng::new(seed);
-        self.state = std::array::from_fn(|_| (0.1 * rng.normal()) as f32);
+        let noise = if self.deterministic { 0.0 } else { 0.1 };
+        self.state = std::array::from_fn(|_| (noise * rng.normal()) as f32);
         self.t = 0;
         self.state.to_vec()
+    }
+
+    fn set_deterministic_reset(&mut self) -> bool {
+        self.deterministic = true;
+        true
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {

@@ -361,3 +361,45 @@ fn predictions_from_recorded_histories_terminate_finite_and_bounded() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+/// The point mass without a deterministic reset (the trait's default), like the 3D robots.
+struct NoisyOnly(PointMass);
+
+impl pgmorl_envs::MoEnv for NoisyOnly {
+    fn spec(&self) -> &pgmorl_envs::EnvSpec {
+        self.0.spec()
+    }
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        self.0.reset(seed)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<pgmorl_envs::Step, pgmorl_envs::EnvError> {
+        self.0.step(action)
+    }
+}
+
+#[test]
+fn evaluation_from_the_deterministic_reset_is_the_same_for_every_seed() {
+    let dir = scratch("deterministic-eval");
+    let mut config = TrainConfig::for_env("point-mass");
+    config.mopg.eval_deterministic_reset = true;
+    let s = train(&dir, Algo::Pgmorl, 4, config.clone());
+    assert!(!s.archive.is_empty());
+    let maker: &EnvMaker = &PointMass::boxed;
+    for a in &s.archive {
+        let p = Policy::load(&evolution::policy_dir(&dir, a.policy)).unwrap();
+        for seed in [evolution::eval_seed(s.seed), 1, 99] {
+            let (f, _) = mopg::evaluate_counted(&p, maker, 1, seed, true).unwrap();
+            assert_eq!(f, a.objectives, "policy {}: F from the deterministic reset depends on no seed", a.policy);
+        }
+    }
+    // The noisy reset gives other values for other seeds.
+    let p = Policy::load(&evolution::policy_dir(&dir, s.archive[0].policy)).unwrap();
+    assert_ne!(mopg::evaluate(&p, maker, 1, 1).unwrap(), mopg::evaluate(&p, maker, 1, 99).unwrap());
+    // An environment without one is refused when the run is created, not task by task.
+    let noisy: &EnvMaker = &|| Ok(Box::new(NoisyOnly(PointMass::new())) as Box<dyn pgmorl_envs::MoEnv>);
+    let Err(e) = Trainer::create(&scratch("no-deterministic"), "point-mass", Algo::Pgmorl, 4, config, noisy) else {
+        panic!("created a run that cannot evaluate")
+    };
+    assert!(e.to_string().contains("eval_deterministic_reset"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -231,6 +231,11 @@ impl MoEnv for PlanarEnv {
         self.t += 1;
         Ok(Step { obs: self.observe(), rewards, terminated, truncated: self.t >= self.spec.horizon })
     }
+
+    fn set_deterministic_reset(&mut self) -> bool {
+        self.set_reset_noise(0.0, 0.0);
+        true
+    }
 }
 
 /// Builds a planar environment by registry name, or `None` when the name is not a planar robot.

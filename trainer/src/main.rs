@@ -24,6 +24,7 @@ use pgmorl_trainer::{Policy, Weight, export, metrics};
 mod analysis_cli;
 mod export_cli;
 mod plot_cli;
+mod render_cli;
 mod train_cli;
 mod verify_cli;
 
@@ -197,6 +198,8 @@ enum Command {
     /// Pictures (SVG and PNG) of a run — its Pareto front with families and their curves, the
     /// t-SNE embedding, HV and SP against env steps — or of an experiment's learning curves.
     Plot(plot_cli::Args),
+    /// An animated GIF of a planar robot driven by a family file at a preference.
+    Render(render_cli::Args),
     /// Run a family file through the runtime in an environment.
     Eval {
         /// The family file.
@@ -278,6 +281,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         Command::Train(args) => return train_cli::run(args),
         Command::Verify(args) => verify_cli::run(args)?,
         Command::Plot(args) => plot_cli::run(args)?,
+        Command::Render(args) => render_cli::run(args)?,
         Command::Analyze(args) => return analysis_cli::run(args),
         Command::Metrics { points, reference, columns } => {
             metrics_of_file(&points, reference.as_deref(), columns.as_deref())?

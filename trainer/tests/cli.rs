@@ -276,5 +276,21 @@ fn plot_a_run_and_learning_curves() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     let o = pgmorl(&["plot", "/nonexistent-run"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    // A gait: the trained Hopper file the firmware embeds, at a speed-heavy preference.
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware-example/families/hopper.pgmf");
+    let gif = dir.join("gait.gif");
+    let gif_s = gif.to_str().unwrap();
+    let o = pgmorl(&["render", file, "--env", "hopper", "--weight", "0.8,0.2", "--out", gif_s, "--steps", "40"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let bytes = std::fs::read(&gif).unwrap();
+    assert!(bytes.starts_with(b"GIF89a") && bytes.len() > 10_000, "{} bytes", bytes.len());
+    for args in [
+        vec!["render", file, "--env", "ant", "--out", gif_s],
+        vec!["render", file, "--env", "walker2d", "--out", gif_s],
+        vec!["render", file, "--env", "hopper", "--weight", "0,0", "--out", gif_s],
+    ] {
+        let o = pgmorl(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -120,6 +120,20 @@ pub enum TrainerError {
         /// Why.
         reason: String,
     },
+    /// The PPO update's device is unusable.
+    #[error("device {device}: {reason}")]
+    Device {
+        /// The device asked for.
+        device: String,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// The executor cannot run a generation's tasks (a cluster command failed); the message says why.
+    #[error("executor: {reason}")]
+    Executor {
+        /// Why.
+        reason: String,
+    },
     /// Training diverged (a non-finite loss or parameter).
     #[error("training diverged at iteration {iteration}: {what} is not finite")]
     Diverged {

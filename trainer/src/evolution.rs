@@ -483,6 +483,7 @@ impl<'a> Trainer<'a> {
         let spec = make_env()?.spec().clone();
         let m = spec.num_objectives;
         config.validate(m, algo)?;
+        config.mopg.torch_device()?;
         if config.mopg.eval_deterministic_reset && !make_env()?.set_deterministic_reset() {
             return Err(TrainerError::Config(crate::ConfigError {
                 field: "mopg.eval_deterministic_reset",
@@ -532,6 +533,7 @@ impl<'a> Trainer<'a> {
         if spec.name != state.env {
             return Err(dir.bad(format!("the run is on {}, not {}", state.env, spec.name)));
         }
+        state.config.mopg.torch_device()?;
         let mut policies = BTreeMap::new();
         for member in state.population.iter().chain(state.lineages.iter().flatten()) {
             if let std::collections::btree_map::Entry::Vacant(e) = policies.entry(member.policy) {
@@ -599,6 +601,17 @@ impl<'a> Trainer<'a> {
         Self::resume(dir, make_env)
     }
 
+    /// Moves the run's PPO updates to `device` (`cpu`, `cuda`, `cuda:N`) from the next generation
+    /// on, e.g. to continue on a machine with a GPU; recorded in the next checkpoint.
+    pub fn set_device(&mut self, device: &str) -> Result<(), TrainerError> {
+        let mut mopg = self.state.config.mopg.clone();
+        mopg.device = device.to_owned();
+        mopg.validate()?;
+        mopg.torch_device()?;
+        self.state.config.mopg = mopg;
+        self.dir.write_config(&self.state)
+    }
+
     /// The run's state (as of the last completed generation, or after [`Trainer::run`]).
     pub fn state(&self) -> &RunState {
         &self.state
@@ -650,6 +663,7 @@ impl<'a> Trainer<'a> {
             });
             let archive: Vec<Vec<f64>> = self.state.archive.iter().map(|m| m.objectives.clone()).collect();
             let ctx = TaskContext {
+                generation: self.state.generation,
                 make_env: self.make_env,
                 mopg: &self.state.config.mopg,
                 eval_seed: eval_seed(self.state.seed),
@@ -660,7 +674,7 @@ impl<'a> Trainer<'a> {
             let (specs, parents): (Vec<TaskSpec>, Vec<Option<usize>>) =
                 planned.into_iter().map(|p| (p.spec, p.parent_node)).unzip();
             let weights: Vec<Vec<f64>> = specs.iter().map(|s| to_f64(s.weight.as_slice())).collect();
-            let outcomes = executor.execute(specs, &ctx);
+            let outcomes = executor.execute(specs, &ctx)?;
             if outcomes.iter().any(|o| o.end == TaskEnd::Interrupted) {
                 return Ok(RunEnd::Interrupted);
             }

@@ -10,6 +10,8 @@ use crate::metrics::dominates;
 use crate::mopg::{self, IterationStats, MopgConfig};
 use crate::{EnvMaker, Policy, TrainerError, Weight};
 
+pub mod slurm;
+
 /// One task (π, ω) of a generation, with everything needed to run it.
 #[derive(Debug, Clone)]
 pub struct TaskSpec {
@@ -32,6 +34,8 @@ pub struct TaskSpec {
 
 /// What every task of a generation shares.
 pub struct TaskContext<'a> {
+    /// The generation the tasks belong to (0: the warm-up).
+    pub generation: u64,
     /// Builds the environments.
     pub make_env: &'a EnvMaker<'a>,
     /// MOPG hyperparameters.
@@ -62,7 +66,7 @@ pub struct Snapshot {
 }
 
 /// How a task ended.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum TaskEnd {
     /// Every iteration ran.
     Completed,
@@ -185,8 +189,9 @@ pub fn run_task(mut spec: TaskSpec, ctx: &TaskContext<'_>) -> TaskOutcome {
 /// Runs a generation's tasks.
 pub trait Executor: Sync {
     /// Runs every task and returns their outcomes in task order. A task's outcome depends on its
-    /// spec and the context only, never on where or when it ran.
-    fn execute(&self, tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome>;
+    /// spec and the context only, never on where or when it ran. An error means the executor
+    /// itself cannot go on (a task that fails is an outcome, [`TaskEnd::Dropped`]).
+    fn execute(&self, tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Result<Vec<TaskOutcome>, TrainerError>;
 }
 
 /// The tasks on this machine: `workers` threads take tasks from a queue; each task's environment
@@ -212,7 +217,7 @@ impl Threads {
 }
 
 impl Executor for Threads {
-    fn execute(&self, tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome> {
+    fn execute(&self, tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Result<Vec<TaskOutcome>, TrainerError> {
         let n = tasks.len();
         let workers = self.workers.min(n).max(1);
         let threads_per_task = (self.cores / workers).max(1);
@@ -245,7 +250,7 @@ impl Executor for Threads {
                 });
             }
         });
-        results
+        Ok(results
             .into_iter()
             .enumerate()
             .map(|(i, r)| {
@@ -253,7 +258,7 @@ impl Executor for Threads {
                     .unwrap_or_else(|p| p.into_inner())
                     .unwrap_or_else(|| panicked(i, &"the task's worker thread ended early"))
             })
-            .collect()
+            .collect())
     }
 }
 
@@ -264,13 +269,20 @@ fn panicked(index: usize, payload: &(dyn std::any::Any + Send)) -> TaskOutcome {
         .map(|s| (*s).to_owned())
         .or_else(|| payload.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into());
-    TaskOutcome {
-        index,
-        before: Vec::new(),
-        snapshots: Vec::new(),
-        train_steps: 0,
-        eval_steps: 0,
-        stats: Vec::new(),
-        end: TaskEnd::Dropped(format!("panicked: {message}")),
+    TaskOutcome::dropped(index, format!("panicked: {message}"))
+}
+
+impl TaskOutcome {
+    /// The outcome of a task that produced nothing: dropped, for the reason `why`.
+    pub fn dropped(index: usize, why: String) -> Self {
+        Self {
+            index,
+            before: Vec::new(),
+            snapshots: Vec::new(),
+            train_steps: 0,
+            eval_steps: 0,
+            stats: Vec::new(),
+            end: TaskEnd::Dropped(why),
+        }
     }
 }

@@ -200,6 +200,9 @@ enum Command {
     Plot(plot_cli::Args),
     /// An animated GIF of a planar robot driven by a family file at a preference.
     Render(render_cli::Args),
+    /// The work of one array element of `pgmorl train --executor slurm` (run by Slurm, not by hand).
+    #[command(subcommand)]
+    Task(TaskCommand),
     /// Run a family file through the runtime in an environment.
     Eval {
         /// The family file.
@@ -220,6 +223,18 @@ enum Command {
         /// a trace for the firmware example.
         #[arg(long)]
         record_obs: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum TaskCommand {
+    /// Run task --index of a generation directory (RUN/slurm/gen-G) and write its outcome there.
+    Run {
+        /// The generation directory the controller wrote.
+        dir: PathBuf,
+        /// The task (default: $SLURM_ARRAY_TASK_ID).
+        #[arg(long)]
+        index: Option<usize>,
     },
 }
 
@@ -282,6 +297,21 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
         Command::Verify(args) => verify_cli::run(args)?,
         Command::Plot(args) => plot_cli::run(args)?,
         Command::Render(args) => render_cli::run(args)?,
+        Command::Task(TaskCommand::Run { dir, index }) => {
+            let index = match index {
+                Some(i) => i,
+                None => std::env::var("SLURM_ARRAY_TASK_ID")
+                    .ok()
+                    .and_then(|v| v.parse().ok())
+                    .ok_or_else(|| usage("--index is required outside a Slurm array (no SLURM_ARRAY_TASK_ID)"))?,
+            };
+            let end = pgmorl_trainer::executor::slurm::run_task_in(&dir, index, &make_env)
+                .with_context(|| format!("task {index} of {}", dir.display()))?;
+            match end {
+                pgmorl_trainer::executor::TaskEnd::Dropped(why) => println!("task {index}: dropped: {why}"),
+                _ => println!("task {index}: done"),
+            }
+        }
         Command::Analyze(args) => return analysis_cli::run(args),
         Command::Metrics { points, reference, columns } => {
             metrics_of_file(&points, reference.as_deref(), columns.as_deref())?

@@ -62,6 +62,10 @@ pub struct MopgConfig {
     pub actor_hidden: Vec<usize>,
     /// Critic hidden widths for new policies (64, 64).
     pub critic_hidden: Vec<usize>,
+    /// Where the PPO update runs: `cpu`, `cuda` or `cuda:N` (`pgmorl train --device`). Rollouts
+    /// and evaluations always run on the CPU, with the runtime's MLP. CUDA's reductions are not
+    /// bit-reproducible: a run on a GPU repeats itself only within floating-point tolerance.
+    pub device: String,
 }
 
 impl Default for MopgConfig {
@@ -86,6 +90,7 @@ impl Default for MopgConfig {
             eval_deterministic_reset: false,
             actor_hidden: vec![64, 64],
             critic_hidden: vec![64, 64],
+            device: "cpu".into(),
         }
     }
 }
@@ -142,7 +147,27 @@ impl MopgConfig {
         for (field, hidden) in [("actor_hidden", &self.actor_hidden), ("critic_hidden", &self.critic_hidden)] {
             check(widths_ok(hidden), field, format!("{hidden:?}"), "up to 7 layers of 1 to 512")?;
         }
+        check(parse_device(&self.device).is_some(), "device", &self.device, "cpu, cuda or cuda:N")?;
         Ok(())
+    }
+
+    /// The device of the PPO update, checked against what libtorch sees: a clear error where CUDA
+    /// is asked for and there is none.
+    pub fn torch_device(&self) -> Result<tch::Device, TrainerError> {
+        let bad = |reason: String| TrainerError::Device { device: self.device.clone(), reason };
+        let device = parse_device(&self.device).ok_or_else(|| bad("expected cpu, cuda or cuda:N".into()))?;
+        if let tch::Device::Cuda(i) = device {
+            let count = tch::Cuda::device_count();
+            if !tch::Cuda::is_available() || count == 0 {
+                return Err(bad(
+                    "libtorch sees no CUDA device (a CPU-only PyTorch, no GPU, or CUDA_VISIBLE_DEVICES hides it); use --device cpu".into(),
+                ));
+            }
+            if i as i64 >= count {
+                return Err(bad(format!("libtorch sees {count} CUDA device(s), numbered from 0")));
+            }
+        }
+        Ok(device)
     }
 
     /// A new policy for an environment with this configuration's network sizes.
@@ -644,7 +669,17 @@ fn gae(b: &Batch, values: &[f32], m: usize, gamma: f64, lambda: f64) -> Vec<f32>
     returns
 }
 
-/// The PPO update on one batch.
+/// `cpu`, `cuda` or `cuda:N`.
+fn parse_device(text: &str) -> Option<tch::Device> {
+    match text {
+        "cpu" => Some(tch::Device::Cpu),
+        "cuda" => Some(tch::Device::Cuda(0)),
+        _ => text.strip_prefix("cuda:")?.parse::<usize>().ok().map(tch::Device::Cuda),
+    }
+}
+
+/// The PPO update on one batch, on the configured device; the policy is back on the CPU after it
+/// (rollouts read its parameters there), whether the update succeeded or not.
 fn update(
     policy: &mut Policy,
     weight: &Weight,
@@ -654,16 +689,39 @@ fn update(
     rng: &mut Rng,
     iteration: u64,
 ) -> Result<Losses, TrainerError> {
+    let device = config.torch_device()?;
+    if device == tch::Device::Cpu {
+        return update_on(policy, weight, b, config, lr, rng, iteration, device);
+    }
+    policy.to_device(device);
+    let result = update_on(policy, weight, b, config, lr, rng, iteration, device);
+    policy.to_device(tch::Device::Cpu);
+    result
+}
+
+#[allow(clippy::too_many_arguments)]
+fn update_on(
+    policy: &mut Policy,
+    weight: &Weight,
+    b: &Batch,
+    config: &MopgConfig,
+    lr: f64,
+    rng: &mut Rng,
+    iteration: u64,
+    device: tch::Device,
+) -> Result<Losses, TrainerError> {
     let (d, a, m) = (policy.obs_dim() as i64, policy.act_dim() as i64, policy.num_objectives());
     let total = b.steps * b.envs;
-    let all_obs = Tensor::from_slice(&b.obs).view([-1, d]);
+    let on = |t: Tensor| if device == tch::Device::Cpu { t } else { t.to_device(device) };
+    let all_obs = on(Tensor::from_slice(&b.obs).view([-1, d]));
+    let act_t = on(Tensor::from_slice(&b.actions).view([-1, a]));
     let (values, old_logp) = tch::no_grad(|| {
         let v = policy.values(&all_obs);
         let obs = all_obs.narrow(0, 0, total as i64);
-        let lp = policy.log_prob(&obs, &Tensor::from_slice(&b.actions).view([-1, a]));
+        let lp = policy.log_prob(&obs, &act_t);
         (v, lp)
     });
-    let values_flat = Vec::<f32>::try_from(&values.flatten(0, -1))?;
+    let values_flat = Vec::<f32>::try_from(&values.flatten(0, -1).to_device(tch::Device::Cpu))?;
     let returns = gae(b, &values_flat, m, config.gamma, config.gae_lambda);
     // A_ω = ωᵀ(R⊙σ) − ωᵀ(V⊙σ): back to raw scale per objective before scalarising (reference §0.2).
     let sigma = policy.meta().ret_rms.std();
@@ -680,10 +738,9 @@ fn update(
     let adv_f32: Vec<f32> = adv.iter().map(|&x| x as f32).collect();
 
     let obs_t = all_obs.narrow(0, 0, total as i64);
-    let act_t = Tensor::from_slice(&b.actions).view([-1, a]);
-    let ret_t = Tensor::from_slice(&returns).view([-1, m as i64]);
+    let ret_t = on(Tensor::from_slice(&returns).view([-1, m as i64]));
     let v_old = values.narrow(0, 0, total as i64);
-    let adv_t = Tensor::from_slice(&adv_f32);
+    let adv_t = on(Tensor::from_slice(&adv_f32));
     let mb = total / config.minibatches;
     let clip = config.clip;
     let mut perm: Vec<i64> = (0..total as i64).collect();
@@ -691,7 +748,7 @@ fn update(
     for _ in 0..config.epochs {
         rng.shuffle(&mut perm);
         for chunk in perm.chunks_exact(mb) {
-            let idx = Tensor::from_slice(chunk);
+            let idx = on(Tensor::from_slice(chunk));
             let (o, act) = (obs_t.index_select(0, &idx), act_t.index_select(0, &idx));
             let (ret, vo, ad, lpo) = (
                 ret_t.index_select(0, &idx),

@@ -307,6 +307,17 @@ impl Policy {
         Ok(self.flat_params()?[start..].to_vec())
     }
 
+    /// Moves parameters and Adam moments to `device` (the PPO update's; everything else reads
+    /// them on the CPU).
+    pub fn to_device(&mut self, device: tch::Device) {
+        if self.flat.device() == device {
+            return;
+        }
+        self.flat = self.flat.detach().to_device(device).set_requires_grad(true);
+        self.adam.m = self.adam.m.to_device(device);
+        self.adam.v = self.adam.v.to_device(device);
+    }
+
     /// Clears the gradient.
     pub fn zero_grad(&self) {
         self.flat.shallow_clone().zero_grad();

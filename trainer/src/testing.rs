@@ -102,3 +102,26 @@ impl MoEnv for PointMass {
         Ok(Step { obs: self.state.to_vec(), rewards, terminated: false, truncated: self.t >= self.spec.horizon })
     }
 }
+
+/// Everything of a run's state that the run determines, as one string (wall-clock seconds, which
+/// it does not, are zeroed): two runs are the same run when these are equal.
+pub fn comparable(state: &crate::evolution::RunState) -> String {
+    let mut s = state.clone();
+    s.seconds = 0.0;
+    s.metrics.iter_mut().for_each(|m| m.seconds = 0.0);
+    serde_json::to_string(&s).unwrap_or_default()
+}
+
+/// The saved parameter bytes (`policy.safetensors`) of every archive and population member of a
+/// run in `dir`, by policy id (a missing file reads as empty).
+pub fn policy_bytes(dir: &std::path::Path, state: &crate::evolution::RunState) -> Vec<(u64, Vec<u8>)> {
+    state
+        .archive
+        .iter()
+        .chain(&state.population)
+        .map(|m| {
+            let file = crate::run_dir::policy_path(dir, m.policy).join("policy.safetensors");
+            (m.policy, std::fs::read(file).unwrap_or_default())
+        })
+        .collect()
+}

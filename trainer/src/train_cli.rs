@@ -9,7 +9,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use pgmorl_trainer::evolution::{Algo, Control, Event, RunEnd, TrainConfig, Trainer};
-use pgmorl_trainer::executor::Threads;
+use pgmorl_trainer::executor::slurm::Slurm;
+use pgmorl_trainer::executor::{Executor, Threads};
 
 use crate::{make_env, usage};
 
@@ -42,9 +43,24 @@ pub struct Args {
     /// repeating the warm-up (paired comparisons of algorithms).
     #[arg(long, conflicts_with_all = ["env", "budget", "config", "seed", "resume"], requires = "out")]
     pub from_warmup: Option<PathBuf>,
-    /// Worker threads for the tasks (0: one per core).
+    /// Worker threads for the tasks (0: one per core), with --executor threads.
     #[arg(long, default_value_t = 0)]
     pub workers: usize,
+    /// Where a generation's tasks run: `threads` (this machine) or `slurm` (one job array per
+    /// generation, `sbatch --array`; the run directory must be on storage the nodes share).
+    #[arg(long, default_value = "threads")]
+    pub executor: String,
+    /// An option for every `sbatch` of --executor slurm, e.g. --slurm-arg=--partition=cpu
+    /// --slurm-arg=--cpus-per-task=4 --slurm-arg=--time=1:00:00 (repeatable).
+    #[arg(long = "slurm-arg", allow_hyphen_values = true)]
+    pub slurm_args: Vec<String>,
+    /// Where the PPO updates run: cpu, cuda or cuda:N (default: the config's `[mopg] device`,
+    /// cpu). With --resume it moves the rest of the run.
+    #[arg(long)]
+    pub device: Option<String>,
+    /// With --executor slurm: submissions of a task before its generation goes on without it.
+    #[arg(long, default_value_t = 3)]
+    pub slurm_attempts: usize,
     /// Stop (resumably) after the first generation that ends past this many minutes.
     #[arg(long)]
     pub time_limit: Option<f64>,
@@ -95,6 +111,15 @@ pub fn run(args: Args) -> Result<ExitCode> {
         (None, None) => return Err(usage("--env is required (or --resume DIR)")),
     };
     make_env(&env_name).map_err(|e| usage(format!("--env {env_name}: {e}")))?;
+    match args.executor.as_str() {
+        "threads" if !args.slurm_args.is_empty() => return Err(usage("--slurm-arg needs --executor slurm")),
+        "threads" | "slurm" => {}
+        other => return Err(usage(format!("--executor {other:?}: expected threads or slurm"))),
+    }
+    if args.slurm_attempts == 0 {
+        return Err(usage("--slurm-attempts 0: a task needs at least one submission"));
+    }
+    let task_env = env_name.clone();
     let maker = move || make_env(&env_name);
     let mut trainer = match (&args.resume, &args.from_warmup) {
         (Some(dir), _) => {
@@ -122,6 +147,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
             if let Some(b) = &args.budget {
                 config.budget = parse_budget(b)?;
             }
+            if let Some(d) = &args.device {
+                config.mopg.device = d.clone();
+            }
             let out = args.out.clone().ok_or_else(|| usage("--out is required"))?;
             Trainer::create(&out, &env, algo, args.seed, config, &maker).map_err(|e| match e {
                 pgmorl_trainer::TrainerError::Io { .. } => {
@@ -131,6 +159,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
             })?
         }
     };
+    if let Some(d) = &args.device
+        && (args.resume.is_some() || args.from_warmup.is_some())
+    {
+        trainer.set_device(d).map_err(|e| usage(format!("--device: {e}")))?;
+    }
     let state = trainer.state();
     let c = &state.config;
     let m = maker().context("building the environment")?.spec().num_objectives;
@@ -184,7 +217,17 @@ pub fn run(args: Args) -> Result<ExitCode> {
         let bar = bar.clone();
         move |train: u64, _eval: u64| bar.inc(train)
     };
-    let executor = Threads::new(args.workers);
+    let executor: Box<dyn Executor> = if args.executor == "slurm" {
+        // Array elements run this very binary on the run directory.
+        let program = std::env::current_exe().context("the path of this pgmorl binary")?;
+        Box::new(
+            Slurm::new(trainer.dir().join("slurm"), task_env, program)
+                .sbatch_args(args.slurm_args.clone())
+                .attempts(args.slurm_attempts),
+        )
+    } else {
+        Box::new(Threads::new(args.workers))
+    };
     // Without a terminal the bar is hidden; its lines then go to standard output as they are.
     let say = |line: String| if bar.is_hidden() { println!("{line}") } else { bar.println(line) };
     let mut last_hv = String::new();
@@ -216,7 +259,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         on_iteration: &on_iteration,
         on_event: &mut on_event,
     };
-    let end = trainer.run(&executor, &mut control)?;
+    let end = trainer.run(executor.as_ref(), &mut control)?;
     bar.finish_and_clear();
     let s = trainer.state();
     let dir = trainer.dir().display();

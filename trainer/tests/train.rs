@@ -8,7 +8,7 @@ use pgmorl_trainer::evolution::{Algo, Control, Event, RunEnd, RunState, TrainCon
 use pgmorl_trainer::executor::{Executor, TaskContext, TaskOutcome, TaskSpec, Threads};
 use pgmorl_trainer::metrics::dominates;
 use pgmorl_trainer::mopg;
-use pgmorl_trainer::testing::PointMass;
+use pgmorl_trainer::testing::{PointMass, comparable, policy_bytes};
 use pgmorl_trainer::{EnvMaker, Policy, evolution};
 
 fn scratch(name: &str) -> PathBuf {
@@ -38,23 +38,6 @@ fn train(dir: &Path, algo: Algo, seed: u64, config: TrainConfig) -> RunState {
     let (end, _) = drive(&mut t, &Threads::new(2), None);
     assert_eq!(end, RunEnd::Finished);
     t.state().clone()
-}
-
-/// Everything of two states that a run determines (wall-clock seconds are not).
-fn comparable(s: &RunState) -> String {
-    let mut s = s.clone();
-    s.seconds = 0.0;
-    s.metrics.iter_mut().for_each(|m| m.seconds = 0.0);
-    serde_json::to_string(&s).unwrap()
-}
-
-fn policy_bytes(dir: &Path, state: &RunState) -> Vec<(u64, Vec<u8>)> {
-    state
-        .archive
-        .iter()
-        .chain(&state.population)
-        .map(|m| (m.policy, std::fs::read(evolution::policy_dir(dir, m.policy).join("policy.safetensors")).unwrap()))
-        .collect()
 }
 
 #[test]
@@ -183,7 +166,11 @@ struct Poison {
 }
 
 impl Executor for Poison {
-    fn execute(&self, mut tasks: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome> {
+    fn execute(
+        &self,
+        mut tasks: Vec<TaskSpec>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Vec<TaskOutcome>, pgmorl_trainer::TrainerError> {
         if (tasks[0].schedule_start == 0) == self.warmup
             && let Some(t) = tasks.get_mut(self.task)
         {

@@ -102,6 +102,11 @@ pub struct TrainConfig {
     pub reference_point: Vec<f64>,
     /// MOPG (PPO) settings of every task.
     pub mopg: MopgConfig,
+    /// How PGMORL's selection (Algorithm 3) breaks exact ties: `first` (the reference's: the
+    /// earliest candidate) or `nearest` (the prediction that falls least short of the archive's
+    /// front; a departure, EXPERIMENTS.md). Checkpoints without it are `first`.
+    #[serde(default)]
+    pub tie_break: select::TieBreak,
 }
 
 /// PPO iterations per task of the reference code's run (`total_num_updates`), warm-up included.
@@ -126,6 +131,7 @@ impl TrainConfig {
             budget: 0,
             reference_point: Vec::new(),
             mopg: MopgConfig::default(),
+            tie_break: select::TieBreak::First,
         };
         // `num-env-steps` of the reference scripts (per task).
         let per_task: u64 = match env {
@@ -823,7 +829,8 @@ impl<'a> Trainer<'a> {
             }
         }
         let archive: Vec<Vec<f64>> = s.archive.iter().map(|m| m.objectives.clone()).collect();
-        let picks = select::greedy(c.num_tasks, &candidates, &archive, &c.reference(m), c.sparsity_weight)?;
+        let picks =
+            select::greedy_with(c.num_tasks, &candidates, &archive, &c.reference(m), c.sparsity_weight, c.tie_break)?;
         if picks.len() < c.num_tasks {
             let msg = format!(
                 "generation {}: only {} candidate tasks for {} tasks (too few candidates)",

@@ -9,6 +9,25 @@ use crate::metrics::{
 };
 use crate::population::simplex_grid;
 
+/// How Algorithm 3 chooses among candidates of exactly equal quality. Ties arise when no
+/// prediction changes the virtual archive (every predicted point is dominated by it): all
+/// candidates then leave `HV − α·S` as it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TieBreak {
+    /// The earliest candidate (population order, then weight order), as the reference code's
+    /// `argmax`/strict `>` does.
+    #[default]
+    First,
+    /// The candidate whose prediction falls least short of the virtual archive's front: the
+    /// smallest amount ε (per objective, scaled by the front's extent above the reference point)
+    /// that would have to be added to every objective of the prediction so that no point of the
+    /// front dominates it; the earliest on equal ε. A departure from the paper (EXPERIMENTS.md):
+    /// when a dominant policy's own predictions fall just short of it, it is continued instead of
+    /// the first, far-behind member.
+    Nearest,
+}
+
 /// A candidate task: a population member, a weight, and the objectives predicted after MOPG.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Candidate {
@@ -154,6 +173,40 @@ pub fn greedy(
     reference: &[f64],
     sparsity_weight: f64,
 ) -> Result<Vec<usize>, MetricsError> {
+    greedy_with(n, candidates, archive, reference, sparsity_weight, TieBreak::First)
+}
+
+/// How far `p` falls short of `front` (flat, `m` per point): the largest, over front points q, of
+/// `min_j (q_j − p_j) / scale_j`; ≥ 0 exactly when some q weakly dominates `p`.
+fn shortfall(p: &[f64], front: &[f64], scale: &[f64]) -> f64 {
+    front
+        .chunks_exact(p.len())
+        .map(|q| q.iter().zip(p).zip(scale).map(|((q, p), s)| (q - p) / s).fold(f64::INFINITY, f64::min))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// [`greedy`] with the rule `tie_break` for candidates of exactly equal quality (the picks differ
+/// from [`greedy`]'s only at steps where several open candidates tie for the best).
+///
+/// ```
+/// use pgmorl_trainer::select::{greedy_with, Candidate, TieBreak};
+/// // One dominant policy; no prediction reaches beyond it, so every candidate ties.
+/// let archive = vec![vec![10.0, 10.0]];
+/// let c = |policy, p: f64| Candidate { policy, weight: vec![0.5, 0.5], predicted: vec![p, p] };
+/// let candidates = [c(1, 4.0), c(0, 9.8)];
+/// let (reference, n) = ([0.0, 0.0], 1);
+/// assert_eq!(greedy_with(n, &candidates, &archive, &reference, 0.0, TieBreak::First)?, vec![0]);
+/// assert_eq!(greedy_with(n, &candidates, &archive, &reference, 0.0, TieBreak::Nearest)?, vec![1]);
+/// # Ok::<(), pgmorl_trainer::metrics::MetricsError>(())
+/// ```
+pub fn greedy_with(
+    n: usize,
+    candidates: &[Candidate],
+    archive: &[Vec<f64>],
+    reference: &[f64],
+    sparsity_weight: f64,
+    tie_break: TieBreak,
+) -> Result<Vec<usize>, MetricsError> {
     check_reference(reference)?;
     let m = reference.len();
     for (i, p) in archive.iter().enumerate() {
@@ -179,7 +232,24 @@ pub fn greedy(
                 best = Some((i, q));
             }
         }
-        let Some((i, _)) = best else { break };
+        let Some((mut i, best_q)) = best else { break };
+        if tie_break == TieBreak::Nearest {
+            let scale: Vec<f64> = (0..m)
+                .map(|j| {
+                    let top = front.chunks_exact(m).map(|q| q[j] - reference[j]).fold(0.0, f64::max);
+                    if top > 0.0 { top } else { 1.0 }
+                })
+                .collect();
+            let mut nearest = f64::INFINITY;
+            for (k, &q) in qualities.iter().enumerate() {
+                if open[k] && q == best_q {
+                    let e = shortfall(&candidates[k].predicted, &front, &scale);
+                    if e < nearest {
+                        (i, nearest) = (k, e);
+                    }
+                }
+            }
+        }
         open[i] = false;
         picks.push(i);
         let p = &candidates[i].predicted;
@@ -435,6 +505,73 @@ mod tests {
             virtual_archive = keep.into_iter().map(|k| virtual_archive[k].clone()).collect();
         }
         Ok(picks)
+    }
+
+    #[test]
+    fn nearest_departs_from_first_only_among_ties_and_towards_the_front() -> Result<(), MetricsError> {
+        // Random fronts with dominated predictions (ties) mixed in: the two rules pick the same
+        // until a step where several candidates tie; there Nearest's pick has First's quality and
+        // falls no further short of the front.
+        let mut s = Stream(11);
+        let mut departures = 0;
+        for case in 0..600 {
+            let m = [2, 3][case % 2];
+            let reference = vec![0.0; m];
+            let size = 1 + s.below(30);
+            let archive = s.awkward_set(m, size, &reference);
+            let size = 2 + s.below(20);
+            let mut predicted = s.awkward_set(m, size, &reference);
+            for p in predicted.iter_mut() {
+                if s.next() < 0.6 {
+                    // Dominated by an archive point (a prediction that falls short).
+                    let q = &archive[s.below(archive.len())];
+                    *p = q.iter().map(|v| v - s.next() * v.abs().max(1.0)).collect();
+                }
+            }
+            let candidates: Vec<Candidate> = predicted
+                .into_iter()
+                .map(|p| Candidate { policy: 0, weight: vec![1.0 / m as f64; m], predicted: p })
+                .collect();
+            let weight = [0.0, 1.0][s.below(2)];
+            let n = 1 + s.below(candidates.len());
+            let first = greedy_with(n, &candidates, &archive, &reference, weight, TieBreak::First)?;
+            let nearest = greedy_with(n, &candidates, &archive, &reference, weight, TieBreak::Nearest)?;
+            assert_eq!(first.len(), nearest.len());
+            let Some(k) = (0..first.len()).find(|&k| first[k] != nearest[k]) else { continue };
+            departures += 1;
+            // The virtual archive's front before step k, as Algorithm 3 keeps it.
+            let admitted: Vec<Vec<f64>> = archive.iter().filter(|p| admissible(p, &reference)).cloned().collect();
+            let mut virtual_archive: Vec<Vec<f64>> =
+                nondominated(&admitted).into_iter().map(|j| admitted[j].clone()).collect();
+            for &i in &first[..k] {
+                let p = &candidates[i].predicted;
+                if admissible(p, &reference) && !virtual_archive.iter().any(|q| metrics::dominates(q, p)) {
+                    virtual_archive.retain(|q| !metrics::dominates(p, q));
+                    virtual_archive.push(p.clone());
+                }
+            }
+            let with = |i: usize| {
+                let mut v = virtual_archive.clone();
+                v.push(candidates[i].predicted.clone());
+                quality(&v, &reference, weight)
+            };
+            let (qf, qn) = (with(first[k])?, with(nearest[k])?);
+            assert!((qf - qn).abs() <= 1e-9 * qf.abs().max(1.0), "case {case}: step {k} is no tie: {qf} vs {qn}");
+            let front: Vec<f64> = virtual_archive.iter().flatten().copied().collect();
+            let scale: Vec<f64> = (0..m)
+                .map(|j| {
+                    let top = virtual_archive.iter().map(|q| q[j]).fold(0.0, f64::max);
+                    if top > 0.0 { top } else { 1.0 }
+                })
+                .collect();
+            let (ef, en) = (
+                shortfall(&candidates[first[k]].predicted, &front, &scale),
+                shortfall(&candidates[nearest[k]].predicted, &front, &scale),
+            );
+            assert!(en <= ef, "case {case}: Nearest picked a prediction further short: {en} > {ef}");
+        }
+        assert!(departures > 50, "the cases exercise ties: {departures}");
+        Ok(())
     }
 
     #[test]

@@ -44,6 +44,37 @@ struct Sidecar<'a> {
     reference_rule: &'static str,
     anchors: Vec<SidecarAnchor>,
     dropped: Vec<SidecarAnchor>,
+    /// A simplex is kept when its blends (centre, and halfway to each vertex) achieve the
+    /// objectives it promises within this relative error.
+    simplex_tolerance: f64,
+    simplices: Vec<SidecarSimplex>,
+}
+
+/// A simplex of the file checked at its centre and halfway from it to each vertex.
+#[derive(Serialize, Clone)]
+struct SidecarSimplex {
+    family: usize,
+    /// Policy ids of its anchors.
+    policies: Vec<u64>,
+    /// The blends tried.
+    points: Vec<SidecarProbe>,
+    /// The largest of their errors.
+    error: f64,
+    /// Kept in the file (error within the tolerance); otherwise its anchors stay as points.
+    kept: bool,
+}
+
+/// One blend of a simplex's anchors.
+#[derive(Serialize, Clone)]
+struct SidecarProbe {
+    /// Barycentric coordinates.
+    coords: Vec<f64>,
+    /// What the file promises there: the same combination of the anchors' objectives.
+    predicted: Vec<f64>,
+    /// The blend's objectives over the export's episodes.
+    achieved: Vec<f64>,
+    /// ‖achieved − predicted‖ / ‖predicted‖.
+    error: f64,
 }
 
 #[derive(Serialize, Clone)]
@@ -65,6 +96,8 @@ pub struct FromRun<'a> {
     pub episodes: usize,
     pub seed: Option<u64>,
     pub deterministic_reset: bool,
+    /// Relative error (a fraction) above which a simplex is left out.
+    pub simplex_tolerance: f64,
 }
 
 pub fn from_run(args: FromRun<'_>) -> Result<()> {
@@ -187,7 +220,82 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         };
         families.push(ExportFamily { anchors, simplices });
     }
-    let bytes = export::encode_families(&env, spec.objective_names, &families)?;
+    let mut bytes = export::encode_families(&env, spec.objective_names, &families)?;
+
+    // The promise between the anchors, measured: blends of each simplex's anchors (the runtime's
+    // MLP) at its centre and halfway to each vertex, over the same episodes. Parameters of policies from different lineages need
+    // not interpolate (paper §3.5: only a family's do); a simplex whose blend misses what it
+    // promises by more than the tolerance is left out, and its anchors stay points of the front.
+    let mut checked = Vec::new();
+    {
+        let aligned = pgmorl_format::AlignedBytes::new(&bytes);
+        let file = pgmorl_format::FamilyFile::parse(aligned.as_bytes())
+            .map_err(|e| anyhow::anyhow!("the encoded file does not parse: {e:?}"))?;
+        let mut env_for_blends = maker()?;
+        let ids: Vec<Vec<u64>> = families
+            .iter()
+            .map(|f| {
+                f.anchors
+                    .iter()
+                    .map(|a| {
+                        measured.iter().flatten().find(|m| std::ptr::eq(&m.policy, a.policy)).map_or(0, |m| m.policy_id)
+                    })
+                    .collect()
+            })
+            .collect();
+        for (f, family) in families.iter().enumerate() {
+            let first = file.family(f).map(|x| x.first_anchor()).context("family")?;
+            for simplex in &family.simplices {
+                let global: Vec<usize> = simplex.iter().map(|&v| first + v as usize).collect();
+                let anchors: Vec<_> =
+                    global.iter().map(|&a| file.anchor(a)).collect::<Option<Vec<_>>>().context("anchor")?;
+                let records: Vec<&[f32]> = anchors.iter().map(|a| a.record).collect();
+                let k = records.len();
+                // The centre, and halfway from the centre to each vertex (a segment: λ = ¼, ½, ¾).
+                let centre = vec![1.0 / k as f64; k];
+                let mut probes = vec![centre.clone()];
+                for v in 0..k {
+                    probes.push((0..k).map(|u| 0.5 * centre[u] + if u == v { 0.5 } else { 0.0 }).collect());
+                }
+                let mut points = Vec::new();
+                for lambda in probes {
+                    let coords: Vec<f32> = lambda.iter().map(|&l| l as f32).collect();
+                    let achieved = crate::verify_cli::blend_episodes(
+                        &file,
+                        &records,
+                        &coords,
+                        env_for_blends.as_mut(),
+                        args.episodes,
+                        seed,
+                    )?;
+                    let predicted: Vec<f64> = (0..m)
+                        .map(|j| anchors.iter().zip(&lambda).map(|(a, l)| l * f64::from(a.objectives[j])).sum())
+                        .collect();
+                    let error = crate::verify_cli::relative_error(&predicted, &achieved);
+                    points.push(SidecarProbe { coords: lambda, predicted, achieved, error });
+                }
+                let error = points.iter().map(|p| p.error).fold(0.0, f64::max);
+                let kept = error <= args.simplex_tolerance;
+                let policies: Vec<u64> = simplex.iter().map(|&v| ids[f][v as usize]).collect();
+                let errors: Vec<String> = points.iter().map(|p| format!("{:.2}", 100.0 * p.error)).collect();
+                println!(
+                    "  family {f} simplex of policies {policies:?}: blends at {} points miss by {} %{}",
+                    points.len(),
+                    errors.join(", "),
+                    if kept { "" } else { ": left out" }
+                );
+                checked.push(SidecarSimplex { family: f, policies, points, error, kept });
+            }
+        }
+    }
+    let mut verdicts = checked.iter().map(|c| c.kept);
+    let left_out = checked.iter().filter(|c| !c.kept).count();
+    if left_out > 0 {
+        for family in families.iter_mut() {
+            family.simplices.retain(|_| verdicts.next().unwrap_or(true));
+        }
+        bytes = export::encode_families(&env, spec.objective_names, &families)?;
+    }
     let points: Vec<&[f64]> = families.iter().flat_map(|f| f.anchors.iter().map(|a| a.objectives)).collect();
     let reference = export::reference_point(&points);
     export::write_atomically(args.out, &bytes).with_context(|| format!("--out {}", args.out.display()))?;
@@ -203,17 +311,21 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         reference_rule: "per objective: the anchors' minimum less 1% of their range",
         anchors: kept_rows,
         dropped,
+        simplex_tolerance: args.simplex_tolerance,
+        simplices: checked,
     };
     let side = sidecar_path(args.out);
     let json = serde_json::to_string_pretty(&sidecar)?;
     export::write_atomically(&side, json.as_bytes()).with_context(|| format!("writing {}", side.display()))?;
     let origin = vec![0.0; m];
     println!(
-        "family file written to {}: {} families, {} anchors ({} dropped as dominated), {} bytes; hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
+        "family file written to {}: {} families, {} anchors ({} dropped as dominated), {} simplices ({left_out} left out: blend error above {:.1} %), {} bytes; hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
         args.out.display(),
         families.len(),
         points.len(),
         sidecar.dropped.len(),
+        families.iter().map(|f| f.simplices.len()).sum::<usize>(),
+        100.0 * args.simplex_tolerance,
         bytes.len(),
         metrics::hypervolume(&points, &origin)?,
         metrics::sparsity(&points)?

@@ -190,6 +190,11 @@ enum Command {
         /// robots), for comparisons with the paper.
         #[arg(long, conflicts_with = "families")]
         deterministic_reset: bool,
+        /// With RUN: leave out a simplex whose blends (its centre, and halfway from it to each
+        /// vertex) miss the promised objectives by more than this relative error, in per cent (its
+        /// anchors stay points of the front).
+        #[arg(long, default_value_t = 5.0, conflicts_with = "families")]
+        simplex_tolerance: f64,
     },
     /// Check a family file's promise: run the runtime's blended policy at points sampled along
     /// the continuous front, at the anchors (the noise floor) and across families, and report the
@@ -389,8 +394,19 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 println!("family file written to {}", path.display());
             }
         }
-        Command::Export { run: Some(run), out, episodes, seed, deterministic_reset, .. } => {
-            export_cli::from_run(export_cli::FromRun { run: &run, out: &out, episodes, seed, deterministic_reset })?
+        Command::Export { run: Some(run), out, episodes, seed, deterministic_reset, simplex_tolerance, .. } => {
+            if !(simplex_tolerance.is_finite() && simplex_tolerance >= 0.0) {
+                return Err(usage(format!("--simplex-tolerance {simplex_tolerance}: expected a percentage ≥ 0")));
+            }
+            let simplex_tolerance = simplex_tolerance / 100.0;
+            export_cli::from_run(export_cli::FromRun {
+                run: &run,
+                out: &out,
+                episodes,
+                seed,
+                deterministic_reset,
+                simplex_tolerance,
+            })?
         }
         Command::Export { env, families, out, pareto, .. } => {
             let env = env.ok_or_else(|| usage("--env is required with --family"))?;

@@ -48,10 +48,33 @@ struct Checked {
 
 impl Checked {
     fn error(&self) -> f64 {
-        let norm = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x * x).sum::<f64>().sqrt();
-        let diff = norm(&mut self.predicted.iter().zip(&self.achieved).map(|(p, a)| a - p));
-        diff / norm(&mut self.predicted.iter().copied()).max(f64::MIN_POSITIVE)
+        relative_error(&self.predicted, &self.achieved)
     }
+}
+
+/// ‖achieved − predicted‖ / ‖predicted‖ (Euclidean): the error `verify` and `export` report.
+pub(crate) fn relative_error(predicted: &[f64], achieved: &[f64]) -> f64 {
+    let norm = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x * x).sum::<f64>().sqrt();
+    let diff = norm(&mut predicted.iter().zip(achieved).map(|(p, a)| a - p));
+    diff / norm(&mut predicted.iter().copied()).max(f64::MIN_POSITIVE)
+}
+
+/// Mean objectives of `k` episodes of the blend of `records` with barycentric `coords` (the
+/// runtime's MLP, as on the robot).
+pub(crate) fn blend_episodes(
+    file: &FamilyFile<'_>,
+    records: &[&[f32]],
+    coords: &[f32],
+    env: &mut dyn MoEnv,
+    k: usize,
+    seed: u64,
+) -> Result<Vec<f64>> {
+    let shape = file.shape();
+    let mut scratch = Scratch::<MAX_WIDTH>::new();
+    let mut act = |obs: &[f32], action: &mut [f32]| {
+        mlp::act_blend(&shape, records, coords, obs, action, &mut scratch).map_err(|e| anyhow!("act: {e}"))
+    };
+    episodes(env, &mut act, k, seed)
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -76,13 +99,8 @@ pub fn run(args: Args) -> Result<()> {
     let maker = crate::export_cli::env_maker(&args.env, deterministic)?;
     let mut env = maker()?;
     let m = file.num_objectives();
-    let shape = file.shape();
     let run = |records: &[&[f32]], coords: &[f32], env: &mut Box<dyn MoEnv>| -> Result<Vec<f64>> {
-        let mut scratch = Scratch::<MAX_WIDTH>::new();
-        let mut act = |obs: &[f32], action: &mut [f32]| {
-            mlp::act_blend(&shape, records, coords, obs, action, &mut scratch).map_err(|e| anyhow!("act: {e}"))
-        };
-        episodes(env.as_mut(), &mut act, args.episodes, args.seed)
+        blend_episodes(&file, records, coords, env.as_mut(), args.episodes, args.seed)
     };
     let k = args.episodes;
     println!(

@@ -207,6 +207,41 @@ fn export_of_an_analysed_run_keeps_its_promises() {
             );
         }
     }
+    // Every simplex of the analysis was tried at its centre and halfway to each vertex; the file
+    // holds exactly those whose worst blend is within the tolerance (5 %).
+    let simplex_count = |f: &pgmorl_format::FamilyFile<'_>| f.families().map(|x| x.num_simplices()).sum::<usize>();
+    let checks = sidecar["simplices"].as_array().unwrap();
+    let kept_families: usize = (0..parsed.num_families()).count();
+    assert!(kept_families >= 1);
+    for c in checks {
+        let points = c["points"].as_array().unwrap();
+        assert_eq!(points.len(), 3, "{c}");
+        let worst = points.iter().map(|p| p["error"].as_f64().unwrap()).fold(0.0, f64::max);
+        assert_eq!(c["error"].as_f64().unwrap(), worst);
+        assert_eq!(c["kept"].as_bool().unwrap(), worst <= 0.05, "{c}");
+    }
+    let kept = checks.iter().filter(|c| c["kept"].as_bool().unwrap()).count();
+    assert_eq!(simplex_count(&parsed), kept);
+    // With no tolerance at all, only exact blends would stay: none do, the anchors remain.
+    let strict = dir.join("strict.pgmf");
+    let o = pgmorl(&[
+        "export",
+        run_s,
+        "--out",
+        strict.to_str().unwrap(),
+        "--episodes",
+        &episodes,
+        "--simplex-tolerance",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let strict_bytes = pgmorl_format::AlignedBytes::new(&std::fs::read(&strict).unwrap());
+    let strict_file = pgmorl_format::FamilyFile::parse(strict_bytes.as_bytes()).unwrap();
+    assert_eq!((simplex_count(&strict_file), strict_file.num_anchors()), (0, parsed.num_anchors()));
+    for bad in ["-1", "nan"] {
+        let o = pgmorl(&["export", run_s, "--out", file_s, "--simplex-tolerance", bad]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    }
     // `verify` runs the runtime at the anchors and at points along the file's front.
     let o = pgmorl(&["verify", file_s, "--env", "point-mass", "--points", "6", "--episodes", "2"]);
     assert!(o.status.success(), "{}", text(&o));

@@ -95,6 +95,36 @@ pub trait MoEnv: Send {
     fn set_deterministic_reset(&mut self) -> bool {
         false
     }
+    /// The robot's mechanical energy and the motors' work since the last reset, for physics checks
+    /// (energy bounds in the tests); `None` if the environment does not track them.
+    fn energy(&self) -> Option<Energy> {
+        None
+    }
+}
+
+/// Mechanical energy bookkeeping of a simulated robot ([`MoEnv::energy`]), in joules.
+///
+/// Without motors, damping, friction and contacts can only remove energy, so over any stretch of an
+/// episode `kinetic + potential` may grow by at most the `actuator_work` done in it (plus the
+/// integrator's own error); energy gained beyond that comes from contacts or joint limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Energy {
+    /// Kinetic energy of every body (`½·m·|v|² + ½·ωᵀ·I·ω`) plus that of the joints' armature
+    /// (`½·armature·q̇²` per hinge).
+    pub kinetic: f64,
+    /// Gravitational potential energy of the bodies (`m·g·h` of each centre of mass, 0 at the floor)
+    /// plus the joint springs' `½·k·q²`.
+    pub potential: f64,
+    /// Work done by the motors since the last reset: `Σ torque·Δangle` over every physics step (the
+    /// torque is constant within a control step, so this is exact for the simulated motion).
+    pub actuator_work: f64,
+}
+
+impl Energy {
+    /// `kinetic + potential`.
+    pub fn mechanical(&self) -> f64 {
+        self.kinetic + self.potential
+    }
 }
 
 /// Names accepted by [`make`].

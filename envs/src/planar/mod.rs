@@ -236,6 +236,10 @@ impl MoEnv for PlanarEnv {
         self.set_reset_noise(0.0, 0.0);
         true
     }
+
+    fn energy(&self) -> Option<crate::Energy> {
+        Some(self.sim.energy())
+    }
 }
 
 /// Builds a planar environment by registry name, or `None` when the name is not a planar robot.

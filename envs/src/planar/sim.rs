@@ -41,6 +41,8 @@ pub(crate) struct Sim {
     mass_props: Vec<MassProps>,
     /// Torques (rapier sign) of the current control step, one per hinge in body order.
     torques: Vec<f32>,
+    /// Motor work since the build (J): `Σ τ·Δθ` (relative hinge angles) over every physics step.
+    work: f64,
 }
 
 /// Wraps an angle difference to `(-π, π]`.
@@ -224,6 +226,7 @@ impl Sim {
             root_origin_local,
             mass_props,
             torques: vec![0.0; model.num_hinges()],
+            work: 0.0,
         };
         if model.multibody {
             sim.init_multibody(&qpos_noise, &qvel_noise);
@@ -341,12 +344,52 @@ impl Sim {
             if self.model.fluid.is_some() {
                 self.apply_drag();
             }
+            let before = self.torque_angle_sum();
             self.world.step();
             for l in &mut self.links {
                 let a = self.world.bodies[l.body].rotation().angle();
                 l.angle += wrap(a - wrap(l.angle));
             }
+            // The torques are constant over the step, so their work is `Σ τ·Δθ`.
+            self.work += self.torque_angle_sum() - before;
         }
+    }
+
+    /// `Σ τ·θ` over the hinges (rapier sign, relative to the parent body, unwrapped).
+    fn torque_angle_sum(&self) -> f64 {
+        let mut k = 0;
+        let mut sum = 0.0;
+        for (i, l) in self.links.iter().enumerate() {
+            if self.model.bodies[i].hinge.is_none() {
+                continue;
+            }
+            let p = l.parent.unwrap_or(0);
+            sum += f64::from(self.torques[k]) * f64::from(l.angle - self.links[p].angle);
+            k += 1;
+        }
+        sum
+    }
+
+    /// Kinetic and potential energy of the robot (armature and joint springs included) and the motor
+    /// work since the build.
+    pub(crate) fn energy(&self) -> crate::Energy {
+        let g = self.world.gravity;
+        let (mut kinetic, mut potential) = (0.0f64, 0.0f64);
+        for (i, l) in self.links.iter().enumerate() {
+            let rb = &self.world.bodies[l.body];
+            kinetic += f64::from(rb.kinetic_energy());
+            potential -= f64::from(rb.mass() * g.dot(rb.center_of_mass()));
+            if let Some(h) = self.model.bodies[i].hinge {
+                let p = l.parent.unwrap_or(0);
+                let w = f64::from(rb.angvel() - self.world.bodies[self.links[p].body].angvel());
+                let q = f64::from(l.angle - self.links[p].angle);
+                // The Swimmer's impulse joints carry no armature (see the README's deviations).
+                let armature = if self.model.multibody { f64::from(h.armature) } else { 0.0 };
+                kinetic += 0.5 * armature * w * w;
+                potential += 0.5 * f64::from(h.stiffness) * q * q;
+            }
+        }
+        crate::Energy { kinetic, potential, actuator_work: self.work }
     }
 
     /// Equal and opposite hinge torques: a pure generalized force on each joint DoF.

@@ -37,13 +37,15 @@ static SPEC: EnvSpec = EnvSpec {
     control_dt: DT * FRAME_SKIP as f32,
 };
 
-/// Physics settings: the MuJoCo timestep with 1 rapier substep and 4 PGS iterations, density 5, floor
-/// friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
+/// Physics settings: the MuJoCo timestep with 1 rapier substep, 4 PGS iterations and 2 relax sweeps
+/// (rapier solves friction only in those; with 1 the zero-action Ant wobbled and turned 7° in 500
+/// steps, issue 12), density 5, floor friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
 /// against 1.9 cm deepest under 10k random or bang-bang steps) and limits overshoot more (7° against 4°).
 const PHYSICS: Physics = Physics {
     dt: DT,
     solver_iterations: 1,
     pgs_iterations: 4,
+    stabilization_iterations: 2,
     density: 5.0,
     floor_friction: 1.0,
     prediction_distance: 0.1,
@@ -201,6 +203,10 @@ impl MoEnv for Ant {
             terminated |= !(lo..=hi).contains(&obs[0]);
         }
         Ok(Step { obs, rewards, terminated, truncated: self.steps >= SPEC.horizon })
+    }
+
+    fn energy(&self) -> Option<crate::Energy> {
+        Some(self.rig.energy(&self.links))
     }
 }
 

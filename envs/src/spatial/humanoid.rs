@@ -76,6 +76,7 @@ const PHYSICS: Physics = Physics {
     dt: DT,
     solver_iterations: 1,
     pgs_iterations: 4,
+    stabilization_iterations: 1,
     density: 1000.0,
     floor_friction: 1.0,
     prediction_distance: 0.1,
@@ -376,6 +377,10 @@ impl MoEnv for Humanoid {
         let z = obs[0];
         let terminated = !(finite(&obs) && x1.is_finite()) || z < HEALTHY_Z.0 || z > HEALTHY_Z.1;
         Ok(Step { obs, rewards, terminated, truncated: self.steps >= SPEC.horizon })
+    }
+
+    fn energy(&self) -> Option<crate::Energy> {
+        Some(self.rig.energy(&self.links))
     }
 }
 

@@ -74,6 +74,10 @@ pub(crate) struct Physics {
     /// `num_internal_pgs_iterations`, default 1). They reuse the substep's factorised mass matrix, so
     /// they are cheap; with one substep, 4 of them keep contacts about as shallow as 2 substeps did.
     pub pgs_iterations: usize,
+    /// Unbiased ("relax") sweeps after the position update in each substep (rapier's
+    /// `num_internal_stabilization_iterations`, default 1). Rapier solves friction in these sweeps
+    /// only, so this is also the number of friction sweeps per substep.
+    pub stabilization_iterations: usize,
     /// Geom density (kg/m³).
     pub density: f32,
     /// Sliding friction of robot–floor contacts (MuJoCo takes the maximum of the pair).
@@ -139,6 +143,8 @@ pub(crate) struct Rig {
     hinges: Vec<(usize, Vector)>,
     /// The self-collision filter, when the model collides with itself.
     hooks: Option<SelfCollision>,
+    /// Motor work since the build (J): `Σ τ·Δq` over every physics step.
+    work: f64,
 }
 
 /// Errors building a robot; only a malformed model description can cause them.
@@ -164,6 +170,12 @@ impl Rig {
         // Contacts are found once per step; a wide prediction distance creates them before a fast
         // leg (5–7 m/s, 5 cm per step) reaches the floor, which otherwise lets it sink 7 cm deep.
         world.integration_parameters.normalized_prediction_distance = physics.prediction_distance;
+        world.integration_parameters.num_internal_stabilization_iterations = physics.stabilization_iterations;
+        // A joint limit acts as soon as the joint would reach it within the step (the vendored rapier's
+        // opt-in `speculative_joint_limits`, `../vendor/rapier/README.md`), not only once it is past it:
+        // upstream's rule releases a joint that a motor holds against its limit on every other step,
+        // and that 50 Hz chatter made the Ant walk off under a constant action.
+        world.integration_parameters.speculative_joint_limits = true;
 
         let floor = world.insert_body(RigidBodyBuilder::fixed());
         world.insert_collider(
@@ -284,7 +296,7 @@ impl Rig {
             excluded.sort_unstable();
             SelfCollision { excluded }
         });
-        Ok(Self { world, bodies, dof, link_ids, handle, hinges, hooks })
+        Ok(Self { world, bodies, dof, link_ids, handle, hinges, hooks, work: 0.0 })
     }
 
     fn multibody(&self) -> &Multibody {
@@ -343,10 +355,34 @@ impl Rig {
                 rb.add_torque(-t, false);
             }
         }
+        // The torques are constant over the step, so their work is `Σ τ·Δq`.
+        let power = |rig: &Self| -> f64 {
+            torques.iter().enumerate().map(|(k, &t)| f64::from(t) * f64::from(rig.hinge_angle(k))).sum()
+        };
+        let before = power(self);
         match &self.hooks {
             Some(h) => self.world.step_with_events(h, &()),
             None => self.world.step(),
         }
+        self.work += power(self) - before;
+    }
+
+    /// Kinetic and potential energy of the robot and the motor work since the build.
+    pub(crate) fn energy(&self, links: &[Link]) -> crate::Energy {
+        let g = self.world.gravity;
+        let (mut kinetic, mut potential) = (0.0f64, 0.0f64);
+        for rb in self.bodies.iter().filter_map(|&b| self.world.bodies.get(b)) {
+            kinetic += f64::from(rb.kinetic_energy());
+            potential -= f64::from(rb.mass() * g.dot(rb.center_of_mass()));
+        }
+        for (k, &(i, _)) in self.hinges.iter().enumerate() {
+            if let Attach::Hinge(h) = links[i].attach {
+                let (q, qd) = (f64::from(self.hinge_angle(k)), f64::from(self.hinge_rate(k)));
+                kinetic += 0.5 * f64::from(h.armature) * qd * qd;
+                potential += 0.5 * f64::from(h.stiffness) * q * q;
+            }
+        }
+        crate::Energy { kinetic, potential, actuator_work: self.work }
     }
 
     /// Sets the initial joint displacements (one per hinge, model order) and the generalized

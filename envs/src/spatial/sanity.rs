@@ -365,3 +365,55 @@ fn compare_with_mujoco() {
     }
     println!("humanoid zero-action episode lengths {lens:?}");
 }
+
+/// Torso origin x, y (m), yaw (rad) of the torso's x axis, and the hinge angles.
+fn ant_pose(ant: &Ant) -> (f32, f32, f32, Vec<f32>) {
+    let rb = ant.rig().body(0).unwrap_or_else(|| panic!("no torso"));
+    let p = rb.translation();
+    let ex = *rb.rotation() * Vector::X;
+    let q = (0..ant.rig().num_hinges()).map(|k| ant.rig().hinge_angle(k)).collect();
+    (p.x, p.y, ex.y.atan2(ex.x), q)
+}
+
+/// Issue 12's open-loop check: the Ant (deterministic reset) under the constant action `a` for 500
+/// steps; prints the torso's x/y drift, yaw change and hip-angle changes over steps 10→500 and 100→500,
+/// the kinetic energy (armature included) at steps 10, 100, 500 and its maximum over steps 400–500.
+fn ant_creep(label: &str, a: &[f32; 8]) {
+    let mut ant = Ant::new();
+    ant.reset(0);
+    let (mut at, mut ke, mut ke_late) = (Vec::new(), Vec::new(), 0f64);
+    for t in 1..=500 {
+        if let Err(e) = ant.step(a) {
+            panic!("{e}");
+        }
+        let k = ant.rig().energy(ant.links()).kinetic;
+        if t > 400 {
+            ke_late = ke_late.max(k);
+        }
+        if [10, 100, 500].contains(&t) {
+            at.push(ant_pose(&ant));
+            ke.push(k);
+        }
+    }
+    let d = |a: usize, b: usize| {
+        let (p, q) = (&at[a], &at[b]);
+        let hips: Vec<f32> = (0..4).map(|l| q.3[2 * l] - p.3[2 * l]).collect();
+        format!("dx {:+.5} dy {:+.5} dyaw {:+.3}° dhips {hips:+.4?}", q.0 - p.0, q.1 - p.1, (q.2 - p.2).to_degrees())
+    };
+    println!("{label} 10→500: {} | KE at 10/100/500 {:.1e} {:.1e} {:.1e} J", d(0, 2), ke[0], ke[1], ke[2]);
+    println!("{label} 100→500: {} | max KE over 400–500 {ke_late:.1e} J", d(1, 2));
+}
+
+#[test]
+#[ignore = "prints the creep figures of issue 12"]
+fn ant_creep_report() {
+    for u in [0.0, 0.5, -0.5, 1.0, -1.0, 0.25] {
+        ant_creep(&format!("a={u}"), &[u; 8]);
+    }
+    let mut rng = SplitMix64::new(1);
+    for k in 0..4 {
+        let mut a = [0.0; 8];
+        a.iter_mut().for_each(|x| *x = rng.symmetric(1.0));
+        ant_creep(&format!("random constant #{k}"), &a);
+    }
+}

@@ -1,0 +1,204 @@
+//! Physical invariants (issue 12): a robot held by constant actions comes to rest, the zero-action Ant
+//! does not move, and no robot gains energy from its contacts or joint limits.
+//!
+//! The bounds are set from the measured values (in the comments) with a wide margin. The code before
+//! the fix (upstream rapier's joint-limit rule, one friction sweep per step) fails each test by orders
+//! of magnitude: under a constant half action the Ant slid 2.6 m and turned 46° over steps 100–500,
+//! without torque it drifted 2.7 cm and turned 7.4° over steps 20–500, and held against its limits it
+//! gained up to 1.5 J that no motor supplied.
+
+use pgmorl_envs::{Energy, MoEnv, Step, make};
+
+/// A tiny xorshift generator so the tests need no dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+    }
+}
+
+fn env(name: &str) -> Box<dyn MoEnv> {
+    let mut e = match make(name) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    };
+    e.set_deterministic_reset();
+    e
+}
+
+fn step(env: &mut dyn MoEnv, a: &[f32]) -> Step {
+    match env.step(a) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn energy(env: &dyn MoEnv) -> Energy {
+    match env.energy() {
+        Some(e) => e,
+        None => panic!("{} does not report its energy", env.spec().name),
+    }
+}
+
+/// The Ant's torso state from the public API: x, y (COM, integrated from the speed objectives, whose
+/// control cost is known), yaw (from the quaternion) and the 8 hinge angles.
+struct AntTrack {
+    x: f64,
+    y: f64,
+}
+
+impl AntTrack {
+    fn advance(&mut self, s: &Step, a: &[f32], dt: f32) {
+        let other = 1.0 - 0.5 * a.iter().map(|u| u * u).sum::<f32>();
+        self.x += f64::from((s.rewards[0] - other) * dt);
+        self.y += f64::from((s.rewards[1] - other) * dt);
+    }
+}
+
+/// Yaw (rad) of the torso's x axis from the observation's quaternion `obs[1..5]` (w, x, y, z).
+fn yaw(obs: &[f32]) -> f64 {
+    let (w, x, y, z) = (f64::from(obs[1]), f64::from(obs[2]), f64::from(obs[3]), f64::from(obs[4]));
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// Runs the Ant under the constant action `a` for 500 steps and returns, over steps `from..=500`, the
+/// torso's horizontal COM drift (m), its yaw change (rad), the largest hinge-angle change (rad) and the
+/// largest kinetic energy (J).
+fn ant_hold(a: &[f32; 8], from: usize) -> (f64, f64, f64, f64) {
+    let mut ant = env("ant");
+    let dt = ant.spec().control_dt;
+    ant.reset(0);
+    let mut track = AntTrack { x: 0.0, y: 0.0 };
+    let mut start = None;
+    let mut ke = 0.0f64;
+    let mut last = Vec::new();
+    for t in 1..=500 {
+        let s = step(ant.as_mut(), a);
+        track.advance(&s, a, dt);
+        if t == from {
+            start = Some((track.x, track.y, yaw(&s.obs), s.obs[5..13].to_vec()));
+        }
+        if t >= from {
+            ke = ke.max(energy(ant.as_ref()).kinetic);
+        }
+        last = s.obs;
+    }
+    let Some((x0, y0, yaw0, q0)) = start else { panic!("from {from} > 500") };
+    let drift = (track.x - x0).hypot(track.y - y0);
+    let turn = (yaw(&last) - yaw0).abs();
+    let hinge = q0.iter().zip(&last[5..13]).map(|(a, b)| f64::from((a - b).abs())).fold(0.0, f64::max);
+    (drift, turn, hinge, ke)
+}
+
+#[test]
+fn zero_action_ant_does_not_move() {
+    // MuJoCo's Ant is exactly at rest from step 10 on. Measured after the fix, steps 20–500: drift
+    // 1.1e-6 m, turn 1.5e-4°, hinges 1.8e-6 rad, kinetic energy ≤ 9e-9 J. Before it: 2.7 cm, 7.4°,
+    // 0.21 rad, 1.3e-3 J (a sustained wobble).
+    let (drift, turn, hinge, ke) = ant_hold(&[0.0; 8], 20);
+    println!(
+        "zero action, steps 20-500: drift {drift:.2e} m, turn {:.2e}°, hinges {hinge:.2e} rad, KE {ke:.2e} J",
+        turn.to_degrees()
+    );
+    assert!(drift < 1e-3, "torso drifted {drift} m");
+    assert!(turn < 0.5f64.to_radians(), "torso turned {}°", turn.to_degrees());
+    assert!(hinge < 5e-3, "a hinge moved {hinge} rad");
+    assert!(ke < 1e-6, "kinetic energy {ke} J");
+}
+
+#[test]
+fn constant_action_ant_comes_to_rest() {
+    // Constant actions press every joint against a limit (or balance it against the floor); the Ant must
+    // then stand still. Measured after the fix, steps 100–500, over these actions: drift ≤ 1e-5 m,
+    // turn ≤ 8e-4°, kinetic energy ≤ 2.1e-11 J. Before it (a = 0.5, the first action): 2.6 m, 46°,
+    // 0.49 J (the joints chattered at their limits).
+    let mut rng = Rng(0x5EED);
+    let mut actions: Vec<[f32; 8]> = [0.5, -0.5, 1.0, -1.0, 0.25].iter().map(|&u| [u; 8]).collect();
+    for _ in 0..3 {
+        let mut a = [0.0; 8];
+        a.iter_mut().for_each(|u| *u = rng.next());
+        actions.push(a);
+    }
+    for a in &actions {
+        let (drift, turn, _, ke) = ant_hold(a, 100);
+        println!("action {a:?}, steps 100-500: drift {drift:.2e} m, turn {:.2e}°, KE {ke:.2e} J", turn.to_degrees());
+        assert!(drift < 1e-3, "{a:?}: torso drifted {drift} m after step 100");
+        assert!(turn < 0.5f64.to_radians(), "{a:?}: torso turned {}° after step 100", turn.to_degrees());
+        assert!(ke < 1e-6, "{a:?}: kinetic energy {ke} J after step 100");
+    }
+}
+
+/// Runs `steps` control steps of seeded uniform random actions, resetting on termination or truncation,
+/// and returns the largest energy gain not paid for by the motors: over every stretch `s..t` of an
+/// episode (from its step `skip` on), `ΔE − ΔW` where `E` is the mechanical energy and `W` the motor work.
+fn unpaid_energy(name: &str, steps: usize, skip: usize, seed: u64) -> f64 {
+    let mut e = env(name);
+    let n = e.spec().act_dim;
+    let mut rng = Rng(seed);
+    e.reset(0);
+    let (mut t_ep, mut worst) = (0, 0.0f64);
+    // min over the stretch's start s of E_s − W_s (the best start for the gain so far).
+    let mut floor = f64::INFINITY;
+    for k in 0..steps {
+        // Bursts of random actions, each followed by a passive phase in which the motors do no work:
+        // the robot lands, bounces, slides and hits its limits from ever new configurations.
+        let a: Vec<f32> = (0..n).map(|_| if k % 50 < 10 { rng.next() } else { 0.0 }).collect();
+        let s = step(e.as_mut(), &a);
+        t_ep += 1;
+        let en = energy(e.as_ref());
+        let balance = en.mechanical() - en.actuator_work;
+        if t_ep >= skip {
+            floor = floor.min(balance);
+            worst = worst.max(balance - floor);
+        }
+        if s.terminated || s.truncated {
+            e.reset(0);
+            t_ep = 0;
+            floor = f64::INFINITY;
+        }
+    }
+    worst
+}
+
+/// The largest `ΔE − ΔW` over the stretches of steps `from..=500` of the Ant held by a constant action.
+fn ant_hold_unpaid(a: &[f32; 8], from: usize) -> f64 {
+    let mut ant = env("ant");
+    ant.reset(0);
+    let (mut floor, mut worst) = (f64::INFINITY, 0.0f64);
+    for t in 1..=500 {
+        step(ant.as_mut(), a);
+        if t >= from {
+            let en = energy(ant.as_ref());
+            let balance = en.mechanical() - en.actuator_work;
+            floor = floor.min(balance);
+            worst = worst.max(balance - floor);
+        }
+    }
+    worst
+}
+
+#[test]
+fn no_energy_from_contacts_or_limits() {
+    // Damping, friction and contacts only dissipate, so `E − W` (mechanical energy minus motor work)
+    // can only fall; the bounds leave room for rapier's contact position correction, which lifts a
+    // penetrating body back out. (1) The Ant pressed against its limits by constant actions, from step
+    // 20 on: measured after the fix ≤ 3.4e-5 J; before it 0.14–1.5 J (the limits released and re-caught
+    // the joints every other step). (2) Long runs of random-action bursts (10 steps) each followed by 40
+    // passive steps, seven seeds measured: Ant ≤ 1.5e-2 J (before the fix 2.8e-2 J on this seed),
+    // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J (the planar robots are unchanged by the fix: their bound
+    // is a regression guard).
+    for a in [0.5f32, -1.0, 0.25] {
+        let worst = ant_hold_unpaid(&[a; 8], 20);
+        println!("ant held by {a}: largest unpaid energy gain {worst:.2e} J");
+        assert!(worst < 1e-3, "ant held by {a}: gained {worst} J not done by the motors");
+    }
+    for (name, skip, bound) in [("ant", 20, 0.1), ("walker2d", 0, 1.0), ("halfcheetah", 0, 2.0)] {
+        let worst = unpaid_energy(name, 5_000, skip, 0x9E37_79B9_7F4A_7C15);
+        println!("{name}: largest unpaid energy gain {worst:.2e} J over 5000 steps");
+        assert!(worst < bound, "{name}: gained {worst} J not done by the motors");
+    }
+}

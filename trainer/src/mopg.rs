@@ -690,9 +690,7 @@ fn update(
     iteration: u64,
 ) -> Result<Losses, TrainerError> {
     let device = config.torch_device()?;
-    if device == tch::Device::Cpu {
-        return update_on(policy, weight, b, config, lr, rng, iteration, device);
-    }
+    // Both moves are no-ops on the CPU (`Policy::to_device` returns when nothing moves).
     policy.to_device(device);
     let result = update_on(policy, weight, b, config, lr, rng, iteration, device);
     policy.to_device(tch::Device::Cpu);

@@ -216,12 +216,16 @@ fn wave(t: usize, w: f32, phase: f32, dim: usize) -> Vec<f32> {
 
 #[test]
 fn scripted_gaits_move_forward_and_speed_objectives_see_it() {
-    // Alive bonus per step, subtracted to isolate the speed term.
-    for (name, steps, bonus, w, phase) in
-        [("halfcheetah", 200, 1.0, 0.5, -1.3), ("swimmer", 200, 0.0, 0.25, -1.3), ("hopper", 200, 1.0, 0.5, 0.7)]
-    {
+    // Alive bonus per step, subtracted to isolate the speed term. The HalfCheetah's gait is at amplitude
+    // 0.7: at full amplitude MuJoCo (4.1.0, PGMORL's XML) flips it over in 5 of 6 runs from 1e-6 reset
+    // perturbations; at 0.7 it runs 6.70–6.72 m in 200 steps in every one (ours: 8.86 m).
+    for (name, steps, bonus, amp, w, phase) in [
+        ("halfcheetah", 200, 1.0, 0.7, 0.5, -1.3),
+        ("swimmer", 200, 0.0, 1.0, 0.25, -1.3),
+        ("hopper", 200, 1.0, 1.0, 0.5, 0.7),
+    ] {
         let dim = env(name).spec().act_dim;
-        let (n, sums, x, _) = gait(name, steps, |t| wave(t, w, phase, dim));
+        let (n, sums, x, _) = gait(name, steps, |t| wave(t, w, phase, dim).iter().map(|u| amp * u).collect());
         assert!(x > 0.5, "{name}: the gait moved {x} m");
         assert!(sums[0] - bonus * n as f32 > 0.0, "{name}: speed objective {} over {n} steps", sums[0]);
     }
@@ -353,4 +357,68 @@ fn agrees_with_mujoco_on_scripted_rollouts() {
     }
     close(e.qpos()[2], -2.981, 0.1, "halfcheetah pitch");
     close(e.qpos()[1], -0.577, 0.05, "halfcheetah z");
+}
+
+/// The agreement suite's non-chaotic planar cases that agree with MuJoCo (`scripts/agreement.py`,
+/// MuJoCo 4.1.0 on PGMORL's XMLs, deterministic reset; envs/README.md "Validation against MuJoCo"):
+/// the same open-loop programs must keep the episode length within 10 % of MuJoCo's and every objective
+/// sum within 10 % of MuJoCo's (or 0.01 per step, whichever is larger), as the suite judges them.
+#[test]
+fn agrees_with_the_mujoco_agreement_suite() {
+    // (env, program, MuJoCo's episode length, MuJoCo's objective sums)
+    let cases: [(&str, &str, usize, [f32; 2]); 8] = [
+        ("hopper", "-half", 16, [-31.56, 25.99]),
+        ("walker2d", "sine", 50, [-2.54, 154.0]),
+        ("walker2d", "-half", 13, [-4.5, 45.5]),
+        ("halfcheetah", "still", 500, [499.75, 2500.0]),
+        ("halfcheetah", "half", 500, [510.49, 1750.0]),
+        ("halfcheetah", "limit", 500, [497.67, -500.0]),
+        ("swimmer", "half", 500, [15.03, 112.5]),
+        ("swimmer", "limit", 500, [-18.91, 0.0]),
+    ];
+    for (name, program, want_len, want) in cases {
+        let mut e = env(name);
+        e.set_reset_noise(0.0, 0.0);
+        e.reset(0);
+        let (n_act, dt) = (e.spec().act_dim, f64::from(e.spec().control_dt));
+        let action = |k: usize| -> Vec<f32> {
+            match program {
+                "still" => vec![0.0; n_act],
+                "half" => vec![0.5; n_act],
+                "-half" => vec![-0.5; n_act],
+                // The suite's sine: 0.8·sin(2π·2 Hz·t + jπ/2) on actuator j.
+                "sine" => (0..n_act)
+                    .map(|j| {
+                        let phase = 2.0 * std::f64::consts::PI * 2.0 * k as f64 * dt;
+                        (0.8 * (phase + j as f64 * std::f64::consts::FRAC_PI_2).sin()) as f32
+                    })
+                    .collect(),
+                "limit" if name == "halfcheetah" => vec![-1.0; n_act],
+                "limit" => vec![1.0, -1.0],
+                _ => unreachable!("no program {program}"),
+            }
+        };
+        let mut sums = [0.0f32; 2];
+        let mut n = 0;
+        for k in 0..500 {
+            let s = e.step(&action(k)).unwrap_or_else(|e| panic!("{e}"));
+            sums[0] += s.rewards[0];
+            sums[1] += s.rewards[1];
+            n += 1;
+            if s.terminated {
+                break;
+            }
+        }
+        let len_tol = 0.1 * want_len as f32;
+        assert!((n as f32 - want_len as f32).abs() <= len_tol, "{name} {program}: {n} steps, MuJoCo {want_len}");
+        for i in 0..2 {
+            let tol = (0.1 * want[i].abs()).max(0.01 * want_len as f32);
+            assert!(
+                (sums[i] - want[i]).abs() <= tol,
+                "{name} {program}: objective {i} sums to {}, MuJoCo {}",
+                sums[i],
+                want[i]
+            );
+        }
+    }
 }

@@ -264,12 +264,8 @@ impl Sim {
             let dof = link.assembly_id();
             mb.damping_mut()[dof] = hinge.damping;
             mb.armature_mut()[dof] = hinge.armature;
-            if hinge.stiffness > 0.0
-                && let Some(link) = mb.link_mut(link_id)
-            {
-                // Axis index DIM (= 2) is the angular DoF of a 2D joint; the rest angle is 0 as in the XML.
-                link.joint.set_spring(2, hinge.stiffness, 0.0);
-            }
+            // Joint springs (HalfCheetah) are not rapier's implicit multibody springs but explicit torques
+            // (`apply_torques`), as MuJoCo integrates them (issue 12).
             disp[dof] = qpos_noise[i + 2];
             vel[dof] = qvel_noise[i + 2];
         }
@@ -392,17 +388,24 @@ impl Sim {
         crate::Energy { kinetic, potential, actuator_work: self.work }
     }
 
-    /// Equal and opposite hinge torques: a pure generalized force on each joint DoF.
+    /// Equal and opposite hinge torques (motor and joint spring): a pure generalized force on each joint DoF.
     fn apply_torques(&mut self) {
         let mut k = 0;
         for i in 0..self.links.len() {
             if self.model.bodies[i].hinge.is_none() {
                 continue;
             }
-            let tau = self.torques[k];
-            k += 1;
             let l = self.links[i];
             let p = l.parent.unwrap_or(0);
+            // Motor torque plus the joint spring `−k·q` (rest angle 0 as in the XML), evaluated at the
+            // start of the physics step: MuJoCo's passive spring force is explicit in every
+            // integrator (only damping is implicit in its Euler). Rapier's implicit multibody spring
+            // adds `dt²·k` to the DoF's inertia instead, which at the HalfCheetah's dt 0.01 s is 0.024
+            // kg·m² on bthigh against an armature of 0.1, and made every joint respond 10–15 % slower
+            // than MuJoCo's in the first control step (issue 12).
+            let tau = self.torques[k]
+                - self.model.bodies[i].hinge.map_or(0.0, |h| h.stiffness) * (l.angle - self.links[p].angle);
+            k += 1;
             self.world.bodies[l.body].add_torque(tau, false);
             self.world.bodies[self.links[p].body].add_torque(-tau, false);
         }

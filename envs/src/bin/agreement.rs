@@ -1,0 +1,173 @@
+//! Runs one open-loop action program on one environment from PGMORL's deterministic reset and prints
+//! the episode as JSON lines, for `scripts/agreement.py` (the agreement suite against MuJoCo, issue 12).
+//!
+//! ```text
+//! agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through]  < actions
+//! ```
+//!
+//! `actions`: one control step per line, the action's components (normalised, in `[-1, 1]`; clipped
+//! like every action) separated by spaces or commas. The episode ends at the environment's termination,
+//! at its horizon (or `--horizon N`, if smaller) or at the end of the input. Each step prints
+//! `{"t":1,"r":[...],"term":false,"pos":[...]}`: the objectives of the step, whether the termination
+//! rule fired, and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
+//! hinges), the torso origin `[x, y, z]` for the Ant (x and y recovered from the speed objectives,
+//! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation). `--reset-noise P` (planar robots only)
+//! starts from `qpos` perturbed by U(±P) instead, drawn from `--seed S` (default 0), for our own
+//! sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
+//! HalfCheetah, for instance). Bad arguments or input: one error line on stderr and exit status 2.
+
+use std::io::{BufRead, Write};
+use std::process::ExitCode;
+
+use pgmorl_envs::{MoEnv, PlanarEnv, make};
+
+const USAGE: &str = "usage: agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] < actions (one step per line, components separated by spaces)";
+
+struct Args {
+    env: String,
+    horizon: Option<usize>,
+    noise: f32,
+    seed: u64,
+    through: bool,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut env = None;
+    let mut horizon = None;
+    let mut noise = 0.0f32;
+    let mut seed = 0u64;
+    let mut through = false;
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--env" => env = Some(it.next().ok_or("--env needs a value")?),
+            "--horizon" => {
+                let v = it.next().ok_or("--horizon needs a value")?;
+                horizon = Some(v.parse::<usize>().map_err(|_| format!("--horizon: not a step count: {v:?}"))?);
+            }
+            "--reset-noise" => {
+                let v = it.next().ok_or("--reset-noise needs a value")?;
+                noise = v
+                    .parse::<f32>()
+                    .ok()
+                    .filter(|p| p.is_finite() && *p >= 0.0)
+                    .ok_or_else(|| format!("--reset-noise: not a non-negative number: {v:?}"))?;
+            }
+            "--seed" => {
+                let v = it.next().ok_or("--seed needs a value")?;
+                seed = v.parse::<u64>().map_err(|_| format!("--seed: not an integer: {v:?}"))?;
+            }
+            "--through" => through = true,
+            other => return Err(format!("unknown argument {other:?}; {USAGE}")),
+        }
+    }
+    Ok(Args { env: env.ok_or_else(|| format!("--env is required; {USAGE}"))?, horizon, noise, seed, through })
+}
+
+/// The environment being driven: planar robots expose `qpos`, the Ant is read through its objectives.
+enum Driven {
+    Planar(Box<PlanarEnv>),
+    Other { env: Box<dyn MoEnv>, xy: [f64; 2] },
+}
+
+fn json_floats(v: impl IntoIterator<Item = f64>) -> String {
+    let items: Vec<String> =
+        v.into_iter().map(|x| if x.is_finite() { format!("{x}") } else { "null".to_owned() }).collect();
+    format!("[{}]", items.join(","))
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    let mut driven = match PlanarEnv::new(&args.env) {
+        Ok(mut e) => {
+            e.set_reset_noise(args.noise, 0.0);
+            e.reset(args.seed);
+            Driven::Planar(Box::new(e))
+        }
+        Err(_) => {
+            let mut env = make(&args.env).map_err(|e| e.to_string())?;
+            if args.env != "ant" {
+                return Err(format!("environment {:?} is not supported here (planar robots and ant)", args.env));
+            }
+            if args.noise != 0.0 {
+                return Err("--reset-noise is for the planar robots only".to_owned());
+            }
+            // PGMORL's Ant resets deterministically; so does ours (the seed is unused).
+            env.set_deterministic_reset();
+            env.reset(0);
+            Driven::Other { env, xy: [0.0, 0.0] }
+        }
+    };
+    let spec = match &driven {
+        Driven::Planar(e) => e.spec().clone(),
+        Driven::Other { env, .. } => env.spec().clone(),
+    };
+    let horizon = args.horizon.map_or(spec.horizon, |h| h.min(spec.horizon));
+    let stdin = std::io::stdin();
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    for (t, line) in stdin.lock().lines().enumerate() {
+        if t >= horizon {
+            break;
+        }
+        let line = line.map_err(|e| format!("reading actions: {e}"))?;
+        let action: Vec<f32> = line
+            .split(|c: char| c.is_whitespace() || c == ',')
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse::<f32>().map_err(|_| format!("line {}: not a number: {s:?}", t + 1)))
+            .collect::<Result<_, _>>()?;
+        if action.len() != spec.act_dim {
+            return Err(format!("line {}: {} components, {} expects {}", t + 1, action.len(), spec.name, spec.act_dim));
+        }
+        let (step, pos) = match &mut driven {
+            Driven::Planar(e) => {
+                let s = e.step(&action).map_err(|e| format!("line {}: {e}", t + 1))?;
+                let q: Vec<f64> = e.qpos().iter().map(|&v| f64::from(v)).collect();
+                (s, q)
+            }
+            Driven::Other { env, xy } => {
+                let s = env.step(&action).map_err(|e| format!("line {}: {e}", t + 1))?;
+                // Objectives `v + 1 − 0.5·Σa²` (a clipped): recover the displacement.
+                let other: f64 = 1.0 - 0.5 * action.iter().map(|a| f64::from(a.clamp(-1.0, 1.0)).powi(2)).sum::<f64>();
+                let dt = f64::from(spec.control_dt);
+                xy[0] += (f64::from(s.rewards[0]) - other) * dt;
+                xy[1] += (f64::from(s.rewards[1]) - other) * dt;
+                let z = s.obs.first().map_or(f64::NAN, |&z| f64::from(z));
+                (s, vec![xy[0], xy[1], z])
+            }
+        };
+        writeln!(
+            out,
+            "{{\"t\":{},\"r\":{},\"term\":{},\"pos\":{}}}",
+            t + 1,
+            json_floats(step.rewards.iter().map(|&r| f64::from(r))),
+            step.terminated,
+            json_floats(pos)
+        )
+        .map_err(|e| format!("writing: {e}"))?;
+        if step.terminated && !args.through {
+            break;
+        }
+    }
+    out.flush().map_err(|e| format!("writing: {e}"))
+}
+
+fn main() -> ExitCode {
+    if std::env::args().skip(1).any(|a| a == "-h" || a == "--help") {
+        println!("{USAGE}");
+        return ExitCode::SUCCESS;
+    }
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("agreement: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("agreement: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

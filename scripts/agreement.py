@@ -1,0 +1,421 @@
+#!/usr/bin/env python3
+"""Agreement suite (issue 12): open-loop action programs in MuJoCo on PGMORL's own XMLs and in our
+Rapier environments, compared step for step.
+
+Setup (throwaway venv, never committed; nothing here needs the network once it exists):
+    python3 -m venv /tmp/mjvenv && /tmp/mjvenv/bin/pip install mujoco numpy
+    cargo build --release -p pgmorl-envs --bin agreement
+    /tmp/mjvenv/bin/python scripts/agreement.py            # prints the markdown table, exits 0
+
+Options: `--agreement BIN` (default: $CARGO_TARGET_DIR/release/agreement or target/release/agreement),
+`--only ROBOT[,ROBOT]`, `--copies N` (perturbed MuJoCo copies, default 5), `--eps E` (their perturbation,
+default 1e-6), `--json FILE` (every row with its raw figures).
+
+What it does, per (robot, program):
+* MuJoCo: PGMORL's model (scripts/agreement-assets/, verbatim from mit-gfx/PGMORL; the Hopper's and
+  Walker2d's `coordinate="global"` is converted to local coordinates at load time, since MuJoCo >= 2.3.4
+  rejects it, and the Swimmer's removed `collision="predefined"` without contact pairs becomes
+  `<flag contact="disable"/>`, the same thing: no contacts), PGMORL's deterministic reset (qpos0,
+  qvel 0), its frame skip, action clipping, objectives and termination rule (environments/*.py), horizon
+  500 (its TimeLimit).
+* Ours: the `agreement` binary (envs/src/bin/agreement.rs), `set_reset_noise(0, 0)`, the same actions.
+  Actions are given in normalised units [-1, 1]; MuJoCo's ctrl is that times the Hopper's ctrl range
+  (2, 2, 4), as our envs scale it.
+* Sensitivity: N copies of the MuJoCo run from qpos0 + U(+-eps) on every position coordinate (not the
+  Ant's quaternion). The chaotic onset is the first step where a copy's torso (x, z), or (x, y, z) for the
+  Ant, is more than 1 cm from the unperturbed one (over the steps both ran); "spread" is the range of
+  episode lengths and objective sums over the unperturbed run and its copies.
+* Verdict: a case is chaotic if it has an onset, otherwise not.
+  - Not chaotic: PASS if the episode length is within max(10 %, spread) of MuJoCo's, and every objective
+    sum is within max(10 % of |MuJoCo's|, spread, 0.01 per step) of MuJoCo's.
+  - Chaotic: PASS if over the pre-chaos window (steps before the onset) every objective sum agrees by the
+    same rule, and the whole episode's length and sums lie in MuJoCo's spread widened by 10 %.
+  The torso distance (max and mean |delta| over the compared window: the pre-chaos window, or both
+  episodes' common length) and x at the window's end are reported, not judged: the objective sums carry
+  the alive bonus, which makes them lenient about speed.
+"""
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+import zlib
+
+import numpy as np
+
+ASSETS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "agreement-assets")
+HORIZON = 500
+DIVERGE = 0.01  # m: torso distance that marks the chaotic onset
+
+# ---------------------------------------------------------------- PGMORL's environments (environments/*.py)
+
+
+def hopper_step_rewards(before, after, init_qpos, ctrl, dt):
+    others = 1.0 - 2e-4 * float(np.square(ctrl).sum())
+    run = 1.5 * (after["qpos"][0] - before["qpos"][0]) / dt + others
+    jump = 12.0 * (after["qpos"][1] - init_qpos[1]) + others
+    return [run, jump]
+
+
+def hopper_done(qpos):
+    s = qpos
+    return not (s[1] > 0.4 and all(abs(s[k]) < np.deg2rad(90) for k in (2, 3, 4, 5)))
+
+
+def walker_step_rewards(before, after, init_qpos, ctrl, dt):
+    return [(after["qpos"][0] - before["qpos"][0]) / dt + 1.0, 4.0 - float(np.square(ctrl).sum()) + 1.0]
+
+
+def walker_done(qpos):
+    h, ang = qpos[1], qpos[2]
+    return not (0.8 < h < 2.0 and -1.0 < ang < 1.0)
+
+
+def cheetah_step_rewards(before, after, init_qpos, ctrl, dt):
+    run = min(4.0, (after["qpos"][0] - before["qpos"][0]) / dt) + 1.0
+    return [run, 4.0 - float(np.square(ctrl).sum()) + 1.0]
+
+
+def cheetah_done(qpos):
+    return not abs(qpos[2]) < np.deg2rad(50)
+
+
+def swimmer_step_rewards(before, after, init_qpos, ctrl, dt):
+    return [(after["qpos"][0] - before["qpos"][0]) / dt, 0.3 - 0.15 * float(np.square(ctrl).sum())]
+
+
+def ant_step_rewards(before, after, init_qpos, ctrl, dt):
+    other = 1.0 - 0.5 * float(np.square(ctrl).sum())
+    return [
+        (after["torso"][0] - before["torso"][0]) / dt + other,
+        (after["torso"][1] - before["torso"][1]) / dt + other,
+    ]
+
+
+def never_done(qpos):
+    return False
+
+
+def ant_done(qpos):
+    return not np.isfinite(qpos).all()
+
+
+ROBOTS = {
+    # name: xml, frame skip, ctrl scale, rewards, done, objective names, torso coordinates
+    "hopper": dict(xml="hopper.xml", skip=5, scale=[2.0, 2.0, 4.0], rew=hopper_step_rewards, done=hopper_done,
+                   objs=["speed", "height"]),
+    "walker2d": dict(xml="walker2d.xml", skip=4, scale=[1.0] * 6, rew=walker_step_rewards, done=walker_done,
+                     objs=["speed", "energy"]),
+    "halfcheetah": dict(xml="half_cheetah.xml", skip=5, scale=[1.0] * 6, rew=cheetah_step_rewards,
+                        done=cheetah_done, objs=["speed", "energy"]),
+    "swimmer": dict(xml="swimmer.xml", skip=4, scale=[1.0] * 2, rew=swimmer_step_rewards, done=never_done,
+                    objs=["speed", "energy"]),
+    "ant": dict(xml="ant.xml", skip=5, scale=[1.0] * 8, rew=ant_step_rewards, done=ant_done,
+                objs=["x_speed", "y_speed"]),
+}
+
+# ---------------------------------------------------------------- programs (normalised actions in [-1, 1])
+
+
+def constant(values):
+    return lambda k, dt: list(values)
+
+
+def sine(n, amp=0.8, hz=2.0):
+    return lambda k, dt: [amp * math.sin(2 * math.pi * hz * k * dt + j * math.pi / 2) for j in range(n)]
+
+
+def programs(robot, n):
+    progs = [
+        ("still", "zero action", constant([0.0] * n)),
+        ("sine", "0.8 sin(2π·2 Hz·t + jπ/2)", sine(n)),
+        ("half", "0.5 on every actuator", constant([0.5] * n)),
+    ]
+    if robot == "hopper":
+        # PGMORL's Hopper joints are unlimited: the sustained torque is a foot kick (ctrl −4).
+        progs.append(("kick", "foot −1 (ctrl −4), no limits exist", constant([0.0, 0.0, -1.0])))
+        progs.append(("-half", "−0.5 on every actuator", constant([-0.5] * n)))
+    elif robot == "walker2d":
+        # +1 on thighs and knees presses both against their upper limit 0 (straight legs).
+        progs.append(("limit", "+1 thighs and knees (upper limits 0)", constant([1.0, 1.0, 0.0, 1.0, 1.0, 0.0])))
+        progs.append(("-half", "−0.5 on every actuator", constant([-0.5] * n)))
+    elif robot == "halfcheetah":
+        # −1 everywhere drives the back foot past its spring balance into its −0.4 limit, the front foot onto −0.5.
+        progs.append(("limit", "−1 on every actuator (bfoot, ffoot at lower limits)", constant([-1.0] * n)))
+        # A forward gait (envs/tests/planar.rs): MuJoCo runs 6.7 m in 200 steps from every perturbed reset.
+        progs.append(("gait", "0.7 sin(0.5 k − 1.3 j), k = step", lambda k, dt: [0.7 * math.sin(0.5 * k - 1.3 * j)
+                                                                            for j in range(n)]))
+    elif robot == "swimmer":
+        progs.append(("limit", "+1, −1 (both hinges held at ±100°)", constant([1.0, -1.0])))
+    elif robot == "ant":
+        progs.append(("limit", "+1 on every actuator (hips +30°, ankles at a limit)", constant([1.0] * n)))
+    return progs
+
+
+# ---------------------------------------------------------------- MuJoCo side
+
+
+def _vec(s):
+    return np.array([float(x) for x in s.split()])
+
+
+def _fmt(v):
+    return " ".join(repr(round(float(x), 12)) for x in v)
+
+
+def load_xml(name):
+    """PGMORL's XML, made loadable by current MuJoCo without changing the model (see the docstring)."""
+    root = ET.parse(os.path.join(ASSETS, name)).getroot()
+    comp = root.find("compiler")
+    if comp is not None and comp.get("coordinate") == "global":
+        del comp.attrib["coordinate"]
+
+        def walk(el, parent_pos):
+            for body in el.findall("body"):
+                if any(body.get(a) for a in ("quat", "euler", "axisangle", "xyaxes", "zaxis")):
+                    raise ValueError("rotated body in a global-coordinate model")
+                p = _vec(body.get("pos", "0 0 0"))
+                body.set("pos", _fmt(p - parent_pos))
+                for child in list(body):
+                    if child.tag in ("joint", "site", "camera", "geom") and child.get("pos"):
+                        child.set("pos", _fmt(_vec(child.get("pos")) - p))
+                    if child.tag == "geom" and child.get("fromto"):
+                        child.set("fromto", _fmt(_vec(child.get("fromto")) - np.concatenate([p, p])))
+                walk(body, p)
+
+        walk(root.find("worldbody"), np.zeros(3))
+    opt = root.find("option")
+    if opt is not None and opt.get("collision") == "predefined":
+        del opt.attrib["collision"]
+        if root.find("contact") is None:
+            flag = ET.SubElement(opt, "flag")
+            flag.set("contact", "disable")
+    return ET.tostring(root, encoding="unicode")
+
+
+class Mj:
+    def __init__(self, robot):
+        import mujoco
+
+        self.mujoco = mujoco
+        self.cfg = ROBOTS[robot]
+        self.robot = robot
+        self.model = mujoco.MjModel.from_xml_string(load_xml(self.cfg["xml"]))
+        self.dt = self.model.opt.timestep * self.cfg["skip"]
+        self.torso = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+
+    def state(self, d):
+        return {"qpos": d.qpos.copy(), "torso": d.xpos[self.torso].copy()}
+
+    def torso_pos(self, d):
+        if self.robot == "ant":
+            return d.xpos[self.torso].copy()
+        return np.array([d.qpos[0], d.qpos[1]])
+
+    def run(self, actions, perturb=None):
+        """One episode; `perturb` is added to qpos0 (after which the Ant's quaternion is renormalised)."""
+        m, mj = self.model, self.mujoco
+        d = mj.MjData(m)
+        d.qpos[:] = m.qpos0
+        d.qvel[:] = 0.0
+        if perturb is not None:
+            d.qpos[:] += perturb
+        mj.mj_forward(m, d)
+        init_qpos = m.qpos0.copy()
+        scale = np.array(self.cfg["scale"])
+        lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+        rewards, torso = [], []
+        for k in range(HORIZON):
+            ctrl = np.clip(np.clip(np.array(actions[k]), -1.0, 1.0) * scale, lo, hi)
+            before = self.state(d)
+            d.ctrl[:] = ctrl
+            for _ in range(self.cfg["skip"]):
+                mj.mj_step(m, d)
+            after = self.state(d)
+            rewards.append(self.cfg["rew"](before, after, init_qpos, ctrl, self.dt))
+            torso.append(self.torso_pos(d))
+            if self.cfg["done"](np.concatenate([d.qpos, d.qvel]) if self.robot == "ant" else d.qpos):
+                break
+        return np.array(rewards), np.array(torso)
+
+
+# ---------------------------------------------------------------- our side
+
+
+def ours(binary, robot, actions):
+    text = "\n".join(" ".join(repr(float(a)) for a in row) for row in actions) + "\n"
+    p = subprocess.run([binary, "--env", robot], input=text, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
+    rewards, torso = [], []
+    for line in p.stdout.splitlines():
+        row = json.loads(line)
+        rewards.append([math.nan if r is None else r for r in row["r"]])
+        pos = [math.nan if v is None else v for v in row["pos"]]
+        torso.append(pos if robot == "ant" else pos[:2])
+    return np.array(rewards), np.array(torso)
+
+
+# ---------------------------------------------------------------- comparison
+
+
+def onset(nominal, copies):
+    """First step (1-based) at which a copy's torso is more than DIVERGE from the nominal one (over the
+    steps both ran), or None. Copies that only end a step or two apart count into the spread instead."""
+    first = None
+    for tr in copies:
+        n = min(len(nominal), len(tr))
+        far = np.nonzero(np.linalg.norm(tr[:n] - nominal[:n], axis=1) > DIVERGE)[0]
+        if len(far) and (first is None or int(far[0]) + 1 < first):
+            first = int(far[0]) + 1
+    return first
+
+
+def sum_tol(mj_sum, spread, steps):
+    return max(0.1 * abs(mj_sum), spread, 0.01 * steps)
+
+
+def compare(robot, prog, desc, mj, binary, copies, eps):
+    n_act = mj.model.nu
+    actions = [prog(k, mj.dt) for k in range(HORIZON)]
+    r_mj, x_mj = mj.run(actions)
+    # Each case draws its own perturbations, so adding or removing a case changes no other row.
+    rng = np.random.default_rng([12, zlib.crc32(f"{robot}/{desc[0]}".encode())])
+    perturbed = []
+    for _ in range(copies):
+        dq = rng.uniform(-eps, eps, size=mj.model.nq)
+        if robot == "ant":
+            dq[3:7] = 0.0  # the root quaternion stays exact
+        perturbed.append(mj.run(actions, dq))
+    r_rs, x_rs = ours(binary, robot, actions)
+    assert r_rs.shape[1] == r_mj.shape[1] and n_act == len(actions[0])
+
+    chaos = onset(x_mj, [t for _, t in perturbed])
+    runs = [(r_mj, x_mj)] + perturbed
+    lens = [len(r) for r, _ in runs]
+    sums = np.array([r.sum(axis=0) for r, _ in runs])
+    len_lo, len_hi = min(lens), max(lens)
+    s_lo, s_hi = sums.min(axis=0), sums.max(axis=0)
+    L_mj, L_rs = len(r_mj), len(r_rs)
+    S_mj, S_rs = r_mj.sum(axis=0), r_rs.sum(axis=0)
+
+    # compared window: before the chaotic onset (the onset step itself excluded), else the common length
+    win = min(L_mj, L_rs) if chaos is None else min(chaos - 1, L_mj, L_rs)
+    if win > 0:
+        d = np.linalg.norm(x_rs[:win] - x_mj[:win], axis=1)
+        dmax, dmean = float(d.max()), float(d.mean())
+        xw_mj, xw_rs = float(x_mj[win - 1][0]), float(x_rs[win - 1][0])
+    else:
+        dmax = dmean = xw_mj = xw_rs = float("nan")
+
+    checks = []
+    if chaos is None:
+        checks.append(abs(L_rs - L_mj) <= max(0.1 * L_mj, len_hi - len_lo))
+        for i in range(len(S_mj)):
+            checks.append(abs(S_rs[i] - S_mj[i]) <= sum_tol(S_mj[i], s_hi[i] - s_lo[i], L_mj))
+        kind = "no"
+    else:
+        w_mj, w_rs = r_mj[:win].sum(axis=0), r_rs[:win].sum(axis=0)
+        for i in range(len(S_mj)):
+            checks.append(win > 0 and abs(w_rs[i] - w_mj[i]) <= sum_tol(w_mj[i], 0.0, win))
+        checks.append(len_lo - 0.1 * len_lo <= L_rs <= len_hi + 0.1 * len_hi)
+        for i in range(len(S_mj)):
+            pad = max(0.1 * max(abs(s_lo[i]), abs(s_hi[i])), 0.01 * L_mj)
+            checks.append(s_lo[i] - pad <= S_rs[i] <= s_hi[i] + pad)
+        kind = f"from {chaos}"
+    return {
+        "robot": robot,
+        "program": desc[0],
+        "description": desc[1],
+        "steps_mujoco": L_mj,
+        "steps_mujoco_spread": [len_lo, len_hi],
+        "steps_ours": L_rs,
+        "objectives": ROBOTS[robot]["objs"],
+        "sums_mujoco": S_mj.tolist(),
+        "sums_mujoco_spread": [s_lo.tolist(), s_hi.tolist()],
+        "sums_ours": S_rs.tolist(),
+        "chaotic_onset": chaos,
+        "chaotic": kind,
+        "window": win,
+        "torso_dist_max": dmax,
+        "torso_dist_mean": dmean,
+        "x_window_end_mujoco": xw_mj,
+        "x_window_end_ours": xw_rs,
+        "pass": bool(all(checks)),
+    }
+
+
+def fmt_range(lo, hi, digits=1):
+    if abs(hi - lo) < 0.5 * 10 ** (-digits):
+        return ""
+    return f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def print_table(rows):
+    print("| robot | program | steps MuJoCo [spread] / ours | objective sums MuJoCo [spread] / ours "
+          "| chaotic | window | torso Δ max / mean (m) | x at window end MuJoCo / ours (m) | verdict |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        lo, hi = r["steps_mujoco_spread"]
+        steps = f"{r['steps_mujoco']}{fmt_range(lo, hi, 0) if lo != hi else ''} / {r['steps_ours']}"
+        objs = []
+        for i, name in enumerate(r["objectives"]):
+            slo, shi = r["sums_mujoco_spread"][0][i], r["sums_mujoco_spread"][1][i]
+            objs.append(f"{name} {r['sums_mujoco'][i]:.1f}{fmt_range(slo, shi)} / {r['sums_ours'][i]:.1f}")
+        verdict = "PASS" if r["pass"] else "**FAIL**"
+        print(f"| {r['robot']} | {r['program']} | {steps} | {'; '.join(objs)} | {r['chaotic']} | {r['window']} "
+              f"| {r['torso_dist_max']:.3f} / {r['torso_dist_mean']:.3f} "
+              f"| {r['x_window_end_mujoco']:.2f} / {r['x_window_end_ours']:.2f} | {verdict} |")
+
+
+def default_binary():
+    target = os.environ.get("CARGO_TARGET_DIR") or os.path.join(os.path.dirname(ASSETS), "..", "target")
+    return os.path.join(target, "release", "agreement")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--agreement", default=default_binary(), help="the agreement binary")
+    ap.add_argument("--only", help="comma-separated robots (default: all)")
+    ap.add_argument("--copies", type=int, default=5)
+    ap.add_argument("--eps", type=float, default=1e-6)
+    ap.add_argument("--json", help="also write every row to this JSON file")
+    args = ap.parse_args()
+    binary = os.path.abspath(args.agreement)
+    json_path = os.path.abspath(args.json) if args.json else None
+    if not os.path.exists(binary):
+        print(f"agreement.py: {binary} not found; build it: cargo build --release -p pgmorl-envs --bin agreement",
+              file=sys.stderr)
+        return 2
+    import mujoco
+
+    robots = args.only.split(",") if args.only else list(ROBOTS)
+    unknown = [r for r in robots if r not in ROBOTS]
+    if unknown:
+        print(f"agreement.py: unknown robots {unknown}; valid: {list(ROBOTS)}", file=sys.stderr)
+        return 2
+    # MuJoCo writes MUJOCO_LOG.TXT into the working directory on model warnings; keep it out of the repo.
+    os.chdir(tempfile.gettempdir())
+    rows = []
+    for robot in robots:
+        mj = Mj(robot)
+        for name, desc, prog in programs(robot, mj.model.nu):
+            rows.append(compare(robot, prog, (name, desc), mj, binary, args.copies, args.eps))
+    print(f"MuJoCo {mujoco.__version__}; PGMORL XMLs; horizon {HORIZON}; {args.copies} copies at ±{args.eps:g}")
+    print()
+    print_table(rows)
+    n_pass = sum(r["pass"] for r in rows)
+    print()
+    print(f"{n_pass} of {len(rows)} cases pass.")
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

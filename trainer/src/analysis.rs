@@ -623,15 +623,20 @@ fn delaunay(objectives: &[Vec<f64>], scale: &[f64]) -> Option<Vec<Vec<u16>>> {
 pub struct AnalysisConfig {
     /// The embedding's settings.
     pub tsne: TsneConfig,
-    /// The number of families; `None`: chosen by the silhouette ([`choose_k`]).
+    /// The number of k-means clusters; `None`: chosen by the silhouette ([`choose_k`]).
     pub k: Option<usize>,
     /// The largest k [`choose_k`] tries.
     pub k_max: usize,
+    /// Split every cluster into one family per lineage (policies descending from one warm-up
+    /// policy). Policies of different lineages started from independent random parameters, and a
+    /// blend of their parameters is in general no policy between them (hidden units need not
+    /// correspond); within a lineage they share their start.
+    pub split_lineages: bool,
 }
 
 impl Default for AnalysisConfig {
     fn default() -> Self {
-        Self { tsne: TsneConfig::default(), k: None, k_max: 8 }
+        Self { tsne: TsneConfig::default(), k: None, k_max: 8, split_lineages: true }
     }
 }
 
@@ -666,6 +671,9 @@ pub struct AnalysedPolicy {
     pub embedding: [f64; 2],
     /// Its index in [`Analysis::families`].
     pub family: usize,
+    /// Its lineage (the warm-up task it descends from), where the run recorded it.
+    #[serde(default)]
+    pub lineage: Option<usize>,
 }
 
 /// The t-SNE settings of an [`Analysis`] and its result's KL divergence.
@@ -696,12 +704,17 @@ pub enum ChosenBy {
 /// The clustering of an [`Analysis`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KmeansRecord {
-    /// The number of families.
+    /// The number of (non-empty) k-means clusters.
     pub k: usize,
     /// Whether k was chosen or given.
     pub chosen_by: ChosenBy,
     /// `[k, mean silhouette]` of every k tried (for a given k ≥ 2, just that one).
     pub silhouettes: Vec<(usize, f64)>,
+    /// Families added by splitting clusters that held several lineages into one family per
+    /// lineage ([`analyse`]): the families number `k + split_by_lineage`. 0 where lineages were not
+    /// recorded or not split.
+    #[serde(default)]
+    pub split_by_lineage: usize,
 }
 
 /// One policy family: a continuous piece of the front.
@@ -777,10 +790,13 @@ pub fn check_config(config: &AnalysisConfig, n: usize) -> Result<(), TrainerErro
 
 /// The Pareto analysis of an archive: `members` are the archived policies' ids and objective vectors
 /// (in `objectives.csv` order), `params` each one's actor parameter vector (the part of the record
-/// a family file blends). Embeds the parameters with [`tsne`], clusters the embedding with
-/// [`kmeans`] (k from `config`, or by [`choose_k`]; k-means uses the t-SNE seed), orders each
-/// family with [`front_order`] and builds its [`simplices`] with the archive's objective ranges as
-/// scales. Families are ordered along the front: by their first anchor's objectives.
+/// a family file blends), `lineages` each one's lineage ([`crate::evolution::Member::lineage`];
+/// an empty slice where the run did not record them). Embeds the parameters with [`tsne`],
+/// clusters the embedding with [`kmeans`] (k from `config`, or by [`choose_k`]; k-means uses the
+/// t-SNE seed), splits each cluster by lineage (`config.split_lineages`; policies of unknown
+/// lineage stay together), orders each family with [`front_order`] and builds its [`simplices`]
+/// with the archive's objective ranges as scales. Families are ordered along the front: by their
+/// first anchor's objectives.
 ///
 /// # Errors
 /// [`TrainerError::Config`] or [`TrainerError::Analysis`] for invalid settings ([`check_config`]),
@@ -791,6 +807,7 @@ pub fn analyse(
     objective_names: &[String],
     members: &[(u64, Vec<f64>)],
     params: &[Vec<f64>],
+    lineages: &[Option<usize>],
     config: &AnalysisConfig,
 ) -> Result<Analysis, TrainerError> {
     let n = members.len();
@@ -801,6 +818,10 @@ pub fn analyse(
     if params.len() != n {
         return Err(analysis_error(format!("{n} policies but {} parameter vectors", params.len())));
     }
+    if !lineages.is_empty() && lineages.len() != n {
+        return Err(analysis_error(format!("{n} policies but {} lineages", lineages.len())));
+    }
+    let lineage = |i: usize| lineages.get(i).copied().flatten();
     let m = objective_names.len();
     let mut ids = std::collections::BTreeSet::new();
     for (id, o) in members {
@@ -838,6 +859,24 @@ pub fn analyse(
         clusters[l].push(i);
     }
     clusters.retain(|c| !c.is_empty());
+    let k = clusters.len();
+    if config.split_lineages {
+        // One family per (cluster, lineage), in order of first appearance: deterministic.
+        clusters = clusters
+            .into_iter()
+            .flat_map(|c| {
+                let mut parts: Vec<(Option<usize>, Vec<usize>)> = Vec::new();
+                for i in c {
+                    match parts.iter_mut().find(|(l, _)| *l == lineage(i)) {
+                        Some((_, part)) => part.push(i),
+                        None => parts.push((lineage(i), vec![i])),
+                    }
+                }
+                parts.into_iter().map(|(_, part)| part)
+            })
+            .collect();
+    }
+    let split_by_lineage = clusters.len() - k;
     for c in &mut clusters {
         let objs: Vec<Vec<f64>> = c.iter().map(|&i| members[i].1.clone()).collect();
         *c = front_order(&objs).into_iter().map(|j| c[j]).collect();
@@ -858,7 +897,14 @@ pub fn analyse(
         .iter()
         .zip(&embedding.points)
         .zip(&family_of)
-        .map(|(((id, o), e), &family)| AnalysedPolicy { policy: *id, objectives: o.clone(), embedding: *e, family })
+        .enumerate()
+        .map(|(i, (((id, o), e), &family))| AnalysedPolicy {
+            policy: *id,
+            objectives: o.clone(),
+            embedding: *e,
+            family,
+            lineage: lineage(i),
+        })
         .collect();
     Ok(Analysis {
         format: FORMAT.into(),
@@ -872,7 +918,7 @@ pub fn analyse(
             seed,
             kl_divergence: embedding.kl_divergence,
         },
-        kmeans: KmeansRecord { k: families.len(), chosen_by, silhouettes },
+        kmeans: KmeansRecord { k, chosen_by, silhouettes, split_by_lineage },
         families,
     })
 }

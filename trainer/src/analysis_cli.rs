@@ -34,6 +34,11 @@ pub struct Args {
     /// Seed of t-SNE's initial positions and of k-means.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Let a family hold policies of different lineages (warm-up starts). By default each k-means
+    /// cluster is split by lineage: the parameters of independently initialised policies do not
+    /// blend into policies between them.
+    #[arg(long)]
+    pub mix_lineages: bool,
 }
 
 /// The archive as `objectives.csv` lists it.
@@ -105,6 +110,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         },
         k: args.k,
         k_max: args.k_max,
+        split_lineages: !args.mix_lineages,
     };
     let n = members.len();
     match args.k {
@@ -123,7 +129,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
     })?;
     let ids: Vec<u64> = members.iter().map(|m| m.0).collect();
     let params = actor_parameters(&dir, &ids)?;
-    let result = analysis::analyse(&state.env, &names, &members, &params, &config)?;
+    // Lineages as the checkpoint's archive records them (runs of older versions: unknown).
+    let lineage_of: std::collections::BTreeMap<u64, Option<usize>> =
+        state.archive.iter().map(|m| (m.policy, m.lineage)).collect();
+    let lineages: Vec<Option<usize>> = ids.iter().map(|id| lineage_of.get(id).copied().flatten()).collect();
+    let result = analysis::analyse(&state.env, &names, &members, &params, &lineages, &config)?;
     let path = dir.path().join("analysis.json");
     let json = serde_json::to_string_pretty(&result).context("encoding analysis.json")?;
     write_atomically(&path, json.as_bytes())?;
@@ -165,6 +175,19 @@ pub fn run(args: Args) -> Result<ExitCode> {
         ),
         ChosenBy::Silhouette => println!("k = {} by the largest silhouette ({tried})", k.k),
     }
+    let known = lineages.iter().filter(|l| l.is_some()).count();
+    if args.mix_lineages {
+        println!("families may mix lineages (--mix-lineages)");
+    } else if known < n {
+        println!("lineages unknown for {} of {n} policies (run made before they were recorded): not split", n - known);
+    }
+    if k.split_by_lineage > 0 {
+        println!(
+            "{} clusters split by lineage: {} families (a family never blends independently initialised policies)",
+            k.k,
+            result.families.len()
+        );
+    }
     for (f, family) in result.families.iter().enumerate() {
         let shown: Vec<String> = family.anchors.iter().take(12).map(u64::to_string).collect();
         let more = if family.anchors.len() > 12 { ", …" } else { "" };
@@ -182,8 +205,12 @@ pub fn run(args: Args) -> Result<ExitCode> {
             Some(_) => format!("{} segments", family.simplices.len()),
             None => "no simplex".into(),
         };
+        let lineage = match result.policies.iter().find(|p| p.family == f).and_then(|p| p.lineage) {
+            Some(l) if !args.mix_lineages => format!(" (lineage {l})"),
+            _ => String::new(),
+        };
         println!(
-            "family {f}: {} anchors [{}{more}], {}, {pieces}",
+            "family {f}{lineage}: {} anchors [{}{more}], {}, {pieces}",
             family.anchors.len(),
             shown.join(", "),
             ranges.join(", ")

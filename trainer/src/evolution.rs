@@ -298,6 +298,12 @@ pub struct Member {
     pub objectives: Vec<f64>,
     /// Its node in the history (offspring only).
     pub node: Option<usize>,
+    /// The warm-up task whose fresh policy it descends from (its index in the warm-up's weight
+    /// order). Policies of one lineage share their initial parameters, which is what makes blends
+    /// of their parameters meaningful (`pgmorl analyze` keeps a family within one lineage). `None`
+    /// in runs made before it was recorded.
+    #[serde(default)]
+    pub lineage: Option<usize>,
     /// The weight it was trained with last.
     pub weight: Vec<f64>,
     /// The generation that produced it.
@@ -464,6 +470,7 @@ struct Pending {
     objectives: Vec<f64>,
     weight: Vec<f64>,
     node: Option<usize>,
+    lineage: Option<usize>,
     offspring: bool,
 }
 
@@ -473,7 +480,16 @@ type Choice = (Member, Vec<f64>);
 /// A task of a generation with where it came from.
 struct Planned {
     spec: TaskSpec,
-    parent_node: Option<usize>,
+    origin: Origin,
+}
+
+/// Where a task's policy comes from.
+#[derive(Debug, Clone, Copy)]
+struct Origin {
+    /// The history node it continues (`None`: a fresh warm-up policy, a new root).
+    node: Option<usize>,
+    /// Its lineage ([`Member::lineage`]).
+    lineage: Option<usize>,
 }
 
 impl<'a> Trainer<'a> {
@@ -677,14 +693,14 @@ impl<'a> Trainer<'a> {
                 stop: control.stop,
                 on_iteration: control.on_iteration,
             };
-            let (specs, parents): (Vec<TaskSpec>, Vec<Option<usize>>) =
-                planned.into_iter().map(|p| (p.spec, p.parent_node)).unzip();
+            let (specs, origins): (Vec<TaskSpec>, Vec<Origin>) =
+                planned.into_iter().map(|p| (p.spec, p.origin)).unzip();
             let weights: Vec<Vec<f64>> = specs.iter().map(|s| to_f64(s.weight.as_slice())).collect();
             let outcomes = executor.execute(specs, &ctx)?;
             if outcomes.iter().any(|o| o.end == TaskEnd::Interrupted) {
                 return Ok(RunEnd::Interrupted);
             }
-            self.absorb(outcomes, &parents, &weights, iterations, fallbacks, t0, control)?;
+            self.absorb(outcomes, &origins, &weights, iterations, fallbacks, t0, control)?;
             if let Some(last) = self.state.metrics.last() {
                 (control.on_event)(Event::Generation(last));
             }
@@ -704,7 +720,8 @@ impl<'a> Trainer<'a> {
             let mut planned = Vec::new();
             for (i, w) in c.warmup_weights(m).into_iter().enumerate() {
                 let policy = c.mopg.new_policy(&self.spec, mix(s.seed, STREAM_INIT, i as u64))?;
-                planned.push(self.planned(i, policy, &w, c.warmup_iterations, task_seed(i), None)?);
+                let origin = Origin { node: None, lineage: Some(i) };
+                planned.push(self.planned(i, policy, &w, c.warmup_iterations, task_seed(i), origin)?);
             }
             return Ok((planned, 0));
         }
@@ -775,7 +792,8 @@ impl<'a> Trainer<'a> {
                 .get(&member.policy)
                 .cloned()
                 .ok_or_else(|| self.dir.bad(format!("policy {} of the population is not loaded", member.policy)))?;
-            planned.push(self.planned(i, policy, &w, iterations, task_seed(i), member.node)?);
+            let origin = Origin { node: member.node, lineage: member.lineage };
+            planned.push(self.planned(i, policy, &w, iterations, task_seed(i), origin)?);
         }
         Ok((planned, fallbacks))
     }
@@ -787,7 +805,7 @@ impl<'a> Trainer<'a> {
         weight: &[f64],
         iterations: usize,
         seed: u64,
-        parent_node: Option<usize>,
+        origin: Origin,
     ) -> Result<Planned, TrainerError> {
         let w: Vec<f32> = weight.iter().map(|&v| v as f32).collect();
         Ok(Planned {
@@ -800,7 +818,7 @@ impl<'a> Trainer<'a> {
                 seed,
                 schedule_start: self.state.iterations,
             },
-            parent_node,
+            origin,
         })
     }
 
@@ -855,7 +873,7 @@ impl<'a> Trainer<'a> {
     fn absorb(
         &mut self,
         outcomes: Vec<TaskOutcome>,
-        parents: &[Option<usize>],
+        origins: &[Origin],
         weights: &[Vec<f64>],
         iterations: usize,
         fallbacks: usize,
@@ -877,7 +895,7 @@ impl<'a> Trainer<'a> {
                 continue;
             }
             let w = &weights[o.index];
-            let mut prev = match parents[o.index] {
+            let mut prev = match origins[o.index].node {
                 Some(p) => Some(p),
                 // A warm-up start is a root of the history.
                 None => Some(self.state.history.insert(None, w.clone(), o.before.clone(), g, 0)),
@@ -902,6 +920,7 @@ impl<'a> Trainer<'a> {
                     objectives: snap.objectives,
                     weight: w.clone(),
                     node,
+                    lineage: origins[o.index].lineage,
                     offspring: snap.offspring,
                 });
             }
@@ -942,6 +961,7 @@ impl<'a> Trainer<'a> {
             policy: id,
             objectives: p.objectives.clone(),
             node: p.node,
+            lineage: p.lineage,
             weight: p.weight.clone(),
             generation: g,
         };
@@ -1008,7 +1028,7 @@ impl<'a> Trainer<'a> {
         let metrics = GenerationMetrics {
             generation: g,
             iterations,
-            tasks: parents.len(),
+            tasks: origins.len(),
             dropped,
             prediction_fallbacks: fallbacks,
             train_steps: self.state.train_steps,

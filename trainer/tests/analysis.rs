@@ -204,7 +204,7 @@ fn analyse_partitions_the_archive_into_families() {
         (0..30).map(|i| (100 + i as u64, vec![f64::from(i as u8), 30.0 - f64::from(i as u8)])).collect();
     let names = vec!["speed".to_owned(), "energy".to_owned()];
     let config = analysis::AnalysisConfig { tsne: TsneConfig::default(), ..Default::default() };
-    let a = analysis::analyse("test", &names, &members, &points, &config).unwrap();
+    let a = analysis::analyse("test", &names, &members, &points, &[], &config).unwrap();
     a.check().unwrap();
     assert_eq!(a.kmeans.k, 3);
     assert_eq!(a.kmeans.chosen_by, ChosenBy::Silhouette);
@@ -225,16 +225,58 @@ fn analyse_partitions_the_archive_into_families() {
     assert_eq!(v["families"][0]["simplices"][0], serde_json::json!([0, 1]));
     // A given k.
     let given = analysis::AnalysisConfig { k: Some(2), ..config.clone() };
-    let b = analysis::analyse("test", &names, &members, &points, &given).unwrap();
+    let b = analysis::analyse("test", &names, &members, &points, &[], &given).unwrap();
     b.check().unwrap();
     assert_eq!((b.kmeans.k, b.kmeans.chosen_by, b.kmeans.silhouettes.len()), (2, ChosenBy::Given, 1));
     // k beyond the archive, an empty archive, ragged objectives.
     let too_many = analysis::AnalysisConfig { k: Some(31), ..config.clone() };
-    assert!(analysis::analyse("test", &names, &members, &points, &too_many).is_err());
-    assert!(analysis::analyse("test", &names, &[], &[], &config).is_err());
+    assert!(analysis::analyse("test", &names, &members, &points, &[], &too_many).is_err());
+    assert!(analysis::analyse("test", &names, &[], &[], &[], &config).is_err());
     let mut ragged = members.clone();
     ragged[3].1.push(1.0);
-    assert!(analysis::analyse("test", &names, &ragged, &points, &config).is_err());
+    assert!(analysis::analyse("test", &names, &ragged, &points, &[], &config).is_err());
+    // Lineages of the wrong length.
+    assert!(analysis::analyse("test", &names, &members, &points, &[Some(0)], &config).is_err());
+}
+
+#[test]
+fn no_family_mixes_lineages() {
+    // Three well-separated blobs, but blob 0 holds two lineages and lineage 2 reaches into blob 2:
+    // clusters are split so that every family has one lineage, and nothing else changes.
+    let (points, _) = blobs(3, 10, 50, 11);
+    let members: Vec<(u64, Vec<f64>)> =
+        (0..30).map(|i| (100 + i as u64, vec![f64::from(i as u8), 30.0 - f64::from(i as u8)])).collect();
+    let lineage = |i: usize| {
+        Some(if i < 5 {
+            0
+        } else if !(10..25).contains(&i) {
+            2
+        } else {
+            1
+        })
+    };
+    let lineages: Vec<Option<usize>> = (0..30).map(lineage).collect();
+    let names = vec!["speed".to_owned(), "energy".to_owned()];
+    let config = analysis::AnalysisConfig::default();
+    let a = analysis::analyse("test", &names, &members, &points, &lineages, &config).unwrap();
+    a.check().unwrap();
+    assert_eq!(a.kmeans.k, 3);
+    assert_eq!(a.kmeans.split_by_lineage, 2);
+    assert_eq!(a.families.len(), 5);
+    for p in &a.policies {
+        assert_eq!(p.lineage, lineage((p.policy - 100) as usize));
+    }
+    for (f, family) in a.families.iter().enumerate() {
+        let ls: BTreeSet<Option<usize>> = a.policies.iter().filter(|p| p.family == f).map(|p| p.lineage).collect();
+        assert_eq!(ls.len(), 1, "family {f} mixes lineages {ls:?}");
+        assert_eq!(family.simplices.len(), family.anchors.len() - 1);
+    }
+    // Unknown lineages stay together; --mix-lineages keeps the clusters whole.
+    let unknown = analysis::analyse("test", &names, &members, &points, &[None; 30], &config).unwrap();
+    assert_eq!((unknown.families.len(), unknown.kmeans.split_by_lineage), (3, 0));
+    let mixed = analysis::AnalysisConfig { split_lineages: false, ..config };
+    let m = analysis::analyse("test", &names, &members, &points, &lineages, &mixed).unwrap();
+    assert_eq!((m.families.len(), m.kmeans.split_by_lineage), (3, 0));
 }
 
 // --- the command ---------------------------------------------------------------------------
@@ -284,11 +326,23 @@ fn analyze_a_trained_run() {
     let o = pgmorl(&["analyze", run_s, "--iterations", "300"]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(std::fs::read(run.join("analysis.json")).unwrap(), first);
-    // A given k.
+    // The run recorded every archived policy's lineage, and no family mixes two.
+    assert!(a.policies.iter().all(|p| p.lineage.is_some()), "{:?}", a.policies);
+    for f in 0..a.families.len() {
+        let ls: BTreeSet<_> = a.policies.iter().filter(|p| p.family == f).map(|p| p.lineage).collect();
+        assert_eq!(ls.len(), 1, "family {f}: lineages {ls:?}");
+    }
+    // A given k: one cluster, one family per lineage; with --mix-lineages one family.
+    let lineages: BTreeSet<_> = a.policies.iter().map(|p| p.lineage).collect();
     let o = pgmorl(&["analyze", run_s, "--k", "1", "--iterations", "300"]);
     assert!(o.status.success(), "{}", text(&o));
     let a: Analysis = serde_json::from_str(&std::fs::read_to_string(run.join("analysis.json")).unwrap()).unwrap();
-    assert_eq!((a.kmeans.k, a.kmeans.chosen_by, a.families.len()), (1, ChosenBy::Given, 1));
+    assert_eq!((a.kmeans.k, a.kmeans.chosen_by, a.families.len()), (1, ChosenBy::Given, lineages.len()));
+    assert_eq!(a.kmeans.split_by_lineage, lineages.len() - 1);
+    let o = pgmorl(&["analyze", run_s, "--k", "1", "--iterations", "300", "--mix-lineages"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let a: Analysis = serde_json::from_str(&std::fs::read_to_string(run.join("analysis.json")).unwrap()).unwrap();
+    assert_eq!((a.kmeans.k, a.families.len(), a.kmeans.split_by_lineage), (1, 1, 0));
 
     // Bad arguments: one line, exit status 2.
     let too_many = (ids.len() + 1).to_string();
@@ -325,7 +379,7 @@ fn analyze_a_three_objective_run() {
     let run_s = dir.to_str().unwrap();
     let o = pgmorl(&["train", "--env", "point-mass-3obj", "--seed", "1", "--out", run_s]);
     assert!(o.status.success(), "{}", text(&o));
-    let o = pgmorl(&["analyze", run_s, "--k", "2", "--seed", "3"]);
+    let o = pgmorl(&["analyze", run_s, "--k", "2", "--seed", "3", "--mix-lineages"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("triangles"), "{}", text(&o));
     let a: Analysis = serde_json::from_str(&std::fs::read_to_string(dir.join("analysis.json")).unwrap()).unwrap();

@@ -627,17 +627,42 @@ pub struct AnalysisConfig {
     pub k: Option<usize>,
     /// The largest k [`choose_k`] tries.
     pub k_max: usize,
-    /// Split every cluster into one family per lineage (policies descending from one warm-up
-    /// policy). Policies of different lineages started from independent random parameters, and a
-    /// blend of their parameters is in general no policy between them (hidden units need not
-    /// correspond); within a lineage they share their start.
-    pub split_lineages: bool,
+    /// How each cluster is split by ancestry ([`SplitBy`]).
+    pub split: SplitBy,
 }
 
 impl Default for AnalysisConfig {
     fn default() -> Self {
-        Self { tsne: TsneConfig::default(), k: None, k_max: 8, split_lineages: true }
+        Self { tsne: TsneConfig::default(), k: None, k_max: 8, split: SplitBy::Lineage }
     }
+}
+
+/// Which policies a family may hold, by their ancestry ([`PolicyOrigin`]): every k-means cluster
+/// is split into one family per lineage or per task. Policies whose origin was not recorded stay
+/// together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum SplitBy {
+    /// Clusters are families as they are.
+    None,
+    /// One family per lineage (policies descending from one warm-up policy). Policies of different
+    /// lineages started from independent random parameters, and a blend of their parameters is in
+    /// general no policy between them (hidden units need not correspond).
+    #[default]
+    Lineage,
+    /// One family per task (the checkpoints of one PPO run of one generation): its consecutive
+    /// policies differ by one PPO iteration, where siblings trained under different weights may
+    /// already have diverged.
+    Task,
+}
+
+/// Where an archived policy comes from, as the run recorded it ([`crate::evolution::Member`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct PolicyOrigin {
+    /// The warm-up task it descends from.
+    pub lineage: Option<usize>,
+    /// (generation, task index) of the task that trained it.
+    pub task: Option<(u64, usize)>,
 }
 
 /// `analysis.json`: the families of a run's archive (written by `pgmorl analyze`, read by
@@ -674,6 +699,9 @@ pub struct AnalysedPolicy {
     /// Its lineage (the warm-up task it descends from), where the run recorded it.
     #[serde(default)]
     pub lineage: Option<usize>,
+    /// (generation, task index) of the task that trained it, where the run recorded it.
+    #[serde(default)]
+    pub task: Option<(u64, usize)>,
 }
 
 /// The t-SNE settings of an [`Analysis`] and its result's KL divergence.
@@ -710,11 +738,12 @@ pub struct KmeansRecord {
     pub chosen_by: ChosenBy,
     /// `[k, mean silhouette]` of every k tried (for a given k ≥ 2, just that one).
     pub silhouettes: Vec<(usize, f64)>,
-    /// Families added by splitting clusters that held several lineages into one family per
-    /// lineage ([`analyse`]): the families number `k + split_by_lineage`. 0 where lineages were not
-    /// recorded or not split.
+    /// How clusters were split by ancestry.
     #[serde(default)]
-    pub split_by_lineage: usize,
+    pub split_by: SplitBy,
+    /// Families added by that split ([`analyse`]): the families number `k + split_families`.
+    #[serde(default)]
+    pub split_families: usize,
 }
 
 /// One policy family: a continuous piece of the front.
@@ -790,11 +819,10 @@ pub fn check_config(config: &AnalysisConfig, n: usize) -> Result<(), TrainerErro
 
 /// The Pareto analysis of an archive: `members` are the archived policies' ids and objective vectors
 /// (in `objectives.csv` order), `params` each one's actor parameter vector (the part of the record
-/// a family file blends), `lineages` each one's lineage ([`crate::evolution::Member::lineage`];
-/// an empty slice where the run did not record them). Embeds the parameters with [`tsne`],
-/// clusters the embedding with [`kmeans`] (k from `config`, or by [`choose_k`]; k-means uses the
-/// t-SNE seed), splits each cluster by lineage (`config.split_lineages`; policies of unknown
-/// lineage stay together), orders each family with [`front_order`] and builds its [`simplices`]
+/// a family file blends), `origins` each one's ancestry (an empty slice where the run did not
+/// record it). Embeds the parameters with [`tsne`], clusters the embedding with [`kmeans`] (k from
+/// `config`, or by [`choose_k`]; k-means uses the t-SNE seed), splits each cluster by ancestry
+/// (`config.split`; policies of unknown origin stay together), orders each family with [`front_order`] and builds its [`simplices`]
 /// with the archive's objective ranges as scales. Families are ordered along the front: by their
 /// first anchor's objectives.
 ///
@@ -807,7 +835,7 @@ pub fn analyse(
     objective_names: &[String],
     members: &[(u64, Vec<f64>)],
     params: &[Vec<f64>],
-    lineages: &[Option<usize>],
+    origins: &[PolicyOrigin],
     config: &AnalysisConfig,
 ) -> Result<Analysis, TrainerError> {
     let n = members.len();
@@ -818,10 +846,19 @@ pub fn analyse(
     if params.len() != n {
         return Err(analysis_error(format!("{n} policies but {} parameter vectors", params.len())));
     }
-    if !lineages.is_empty() && lineages.len() != n {
-        return Err(analysis_error(format!("{n} policies but {} lineages", lineages.len())));
+    if !origins.is_empty() && origins.len() != n {
+        return Err(analysis_error(format!("{n} policies but {} origins", origins.len())));
     }
-    let lineage = |i: usize| lineages.get(i).copied().flatten();
+    let origin = |i: usize| origins.get(i).copied().unwrap_or_default();
+    // The key a family shares: policies with different keys never share one.
+    let key = |i: usize| {
+        let o = origin(i);
+        match config.split {
+            SplitBy::None => (None, None),
+            SplitBy::Lineage => (o.lineage, None),
+            SplitBy::Task => (o.lineage, o.task),
+        }
+    };
     let m = objective_names.len();
     let mut ids = std::collections::BTreeSet::new();
     for (id, o) in members {
@@ -860,23 +897,21 @@ pub fn analyse(
     }
     clusters.retain(|c| !c.is_empty());
     let k = clusters.len();
-    if config.split_lineages {
-        // One family per (cluster, lineage), in order of first appearance: deterministic.
-        clusters = clusters
-            .into_iter()
-            .flat_map(|c| {
-                let mut parts: Vec<(Option<usize>, Vec<usize>)> = Vec::new();
-                for i in c {
-                    match parts.iter_mut().find(|(l, _)| *l == lineage(i)) {
-                        Some((_, part)) => part.push(i),
-                        None => parts.push((lineage(i), vec![i])),
-                    }
+    // One family per (cluster, key), in order of first appearance: deterministic.
+    clusters = clusters
+        .into_iter()
+        .flat_map(|c| {
+            let mut parts: Vec<(_, Vec<usize>)> = Vec::new();
+            for i in c {
+                match parts.iter_mut().find(|(k, _)| *k == key(i)) {
+                    Some((_, part)) => part.push(i),
+                    None => parts.push((key(i), vec![i])),
                 }
-                parts.into_iter().map(|(_, part)| part)
-            })
-            .collect();
-    }
-    let split_by_lineage = clusters.len() - k;
+            }
+            parts.into_iter().map(|(_, part)| part)
+        })
+        .collect();
+    let split_families = clusters.len() - k;
     for c in &mut clusters {
         let objs: Vec<Vec<f64>> = c.iter().map(|&i| members[i].1.clone()).collect();
         *c = front_order(&objs).into_iter().map(|j| c[j]).collect();
@@ -903,7 +938,8 @@ pub fn analyse(
             objectives: o.clone(),
             embedding: *e,
             family,
-            lineage: lineage(i),
+            lineage: origin(i).lineage,
+            task: origin(i).task,
         })
         .collect();
     Ok(Analysis {
@@ -918,7 +954,7 @@ pub fn analyse(
             seed,
             kl_divergence: embedding.kl_divergence,
         },
-        kmeans: KmeansRecord { k, chosen_by, silhouettes, split_by_lineage },
+        kmeans: KmeansRecord { k, chosen_by, silhouettes, split_by: config.split, split_families },
         families,
     })
 }

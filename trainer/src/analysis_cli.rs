@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use pgmorl_trainer::analysis::{self, AnalysisConfig, ChosenBy, TsneConfig};
+use pgmorl_trainer::analysis::{self, AnalysisConfig, ChosenBy, PolicyOrigin, SplitBy, TsneConfig};
 use pgmorl_trainer::run_dir::{RunDir, write_atomically};
 use pgmorl_trainer::{Policy, TrainerError};
 
@@ -34,11 +34,11 @@ pub struct Args {
     /// Seed of t-SNE's initial positions and of k-means.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Let a family hold policies of different lineages (warm-up starts). By default each k-means
-    /// cluster is split by lineage: the parameters of independently initialised policies do not
-    /// blend into policies between them.
-    #[arg(long)]
-    pub mix_lineages: bool,
+    /// Split each k-means cluster by ancestry: one family per lineage (warm-up start; the
+    /// parameters of independently initialised policies do not blend into policies between them),
+    /// per task (the checkpoints of one PPO run), or not at all.
+    #[arg(long, value_enum, default_value_t = SplitBy::Lineage)]
+    pub split: SplitBy,
 }
 
 /// The archive as `objectives.csv` lists it.
@@ -110,7 +110,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         },
         k: args.k,
         k_max: args.k_max,
-        split_lineages: !args.mix_lineages,
+        split: args.split,
     };
     let n = members.len();
     match args.k {
@@ -129,11 +129,18 @@ pub fn run(args: Args) -> Result<ExitCode> {
     })?;
     let ids: Vec<u64> = members.iter().map(|m| m.0).collect();
     let params = actor_parameters(&dir, &ids)?;
-    // Lineages as the checkpoint's archive records them (runs of older versions: unknown).
-    let lineage_of: std::collections::BTreeMap<u64, Option<usize>> =
-        state.archive.iter().map(|m| (m.policy, m.lineage)).collect();
-    let lineages: Vec<Option<usize>> = ids.iter().map(|id| lineage_of.get(id).copied().flatten()).collect();
-    let result = analysis::analyse(&state.env, &names, &members, &params, &lineages, &config)?;
+    // Ancestry as the checkpoint's archive records it (runs of older versions: unknown).
+    let origin_of: std::collections::BTreeMap<u64, PolicyOrigin> = state
+        .archive
+        .iter()
+        .map(|m| {
+            // Warm-up task i starts lineage i, so a warm-up policy's task is known from its lineage.
+            let task = m.task.or(m.lineage.filter(|_| m.generation == 0));
+            (m.policy, PolicyOrigin { lineage: m.lineage, task: task.map(|t| (m.generation, t)) })
+        })
+        .collect();
+    let origins: Vec<PolicyOrigin> = ids.iter().map(|id| origin_of.get(id).copied().unwrap_or_default()).collect();
+    let result = analysis::analyse(&state.env, &names, &members, &params, &origins, &config)?;
     let path = dir.path().join("analysis.json");
     let json = serde_json::to_string_pretty(&result).context("encoding analysis.json")?;
     write_atomically(&path, json.as_bytes())?;
@@ -175,18 +182,16 @@ pub fn run(args: Args) -> Result<ExitCode> {
         ),
         ChosenBy::Silhouette => println!("k = {} by the largest silhouette ({tried})", k.k),
     }
-    let known = lineages.iter().filter(|l| l.is_some()).count();
-    if args.mix_lineages {
-        println!("families may mix lineages (--mix-lineages)");
-    } else if known < n {
-        println!("lineages unknown for {} of {n} policies (run made before they were recorded): not split", n - known);
+    let (what, known) = match args.split {
+        SplitBy::None => ("", n),
+        SplitBy::Lineage => ("lineage", origins.iter().filter(|o| o.lineage.is_some()).count()),
+        SplitBy::Task => ("task", origins.iter().filter(|o| o.task.is_some()).count()),
+    };
+    if known < n {
+        println!("{what} unknown for {} of {n} policies (run made before it was recorded): kept together", n - known);
     }
-    if k.split_by_lineage > 0 {
-        println!(
-            "{} clusters split by lineage: {} families (a family never blends independently initialised policies)",
-            k.k,
-            result.families.len()
-        );
+    if k.split_families > 0 {
+        println!("{} clusters split by {what}: {} families", k.k, result.families.len());
     }
     for (f, family) in result.families.iter().enumerate() {
         let shown: Vec<String> = family.anchors.iter().take(12).map(u64::to_string).collect();
@@ -205,8 +210,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
             Some(_) => format!("{} segments", family.simplices.len()),
             None => "no simplex".into(),
         };
-        let lineage = match result.policies.iter().find(|p| p.family == f).and_then(|p| p.lineage) {
-            Some(l) if !args.mix_lineages => format!(" (lineage {l})"),
+        let first = result.policies.iter().find(|p| p.family == f);
+        let lineage = match (args.split, first.and_then(|p| p.lineage), first.and_then(|p| p.task)) {
+            (SplitBy::Lineage, Some(l), _) => format!(" (lineage {l})"),
+            (SplitBy::Task, Some(l), Some((g, t))) => format!(" (lineage {l}, generation {g} task {t})"),
             _ => String::new(),
         };
         println!(

@@ -304,6 +304,10 @@ pub struct Member {
     /// in runs made before it was recorded.
     #[serde(default)]
     pub lineage: Option<usize>,
+    /// The task of `generation` that trained it (its index in the generation): with `generation`,
+    /// the PPO run it is a checkpoint of. `None` in runs made before it was recorded.
+    #[serde(default)]
+    pub task: Option<usize>,
     /// The weight it was trained with last.
     pub weight: Vec<f64>,
     /// The generation that produced it.
@@ -471,6 +475,7 @@ struct Pending {
     weight: Vec<f64>,
     node: Option<usize>,
     lineage: Option<usize>,
+    task: usize,
     offspring: bool,
 }
 
@@ -921,6 +926,7 @@ impl<'a> Trainer<'a> {
                     weight: w.clone(),
                     node,
                     lineage: origins[o.index].lineage,
+                    task: o.index,
                     offspring: snap.offspring,
                 });
             }
@@ -962,6 +968,7 @@ impl<'a> Trainer<'a> {
             objectives: p.objectives.clone(),
             node: p.node,
             lineage: p.lineage,
+            task: Some(p.task),
             weight: p.weight.clone(),
             generation: g,
         };

@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 use pgmorl_trainer::analysis::{
-    self, Analysis, ChosenBy, TsneConfig, choose_k, front_order, kmeans, silhouette, simplices, tsne,
+    self, Analysis, ChosenBy, PolicyOrigin, SplitBy, TsneConfig, choose_k, front_order, kmeans, silhouette, simplices,
+    tsne,
 };
 use pgmorl_trainer::{Rng, TrainerError};
 
@@ -236,7 +237,7 @@ fn analyse_partitions_the_archive_into_families() {
     ragged[3].1.push(1.0);
     assert!(analysis::analyse("test", &names, &ragged, &points, &[], &config).is_err());
     // Lineages of the wrong length.
-    assert!(analysis::analyse("test", &names, &members, &points, &[Some(0)], &config).is_err());
+    assert!(analysis::analyse("test", &names, &members, &points, &[PolicyOrigin::default()], &config).is_err());
 }
 
 #[test]
@@ -255,28 +256,41 @@ fn no_family_mixes_lineages() {
             1
         })
     };
-    let lineages: Vec<Option<usize>> = (0..30).map(lineage).collect();
+    // Tasks: policies 0–2 and 3–4 of lineage 0 come from two tasks of generation 1.
+    let task = |i: usize| Some((1, usize::from((3..5).contains(&i))));
+    let origins: Vec<PolicyOrigin> = (0..30).map(|i| PolicyOrigin { lineage: lineage(i), task: task(i) }).collect();
     let names = vec!["speed".to_owned(), "energy".to_owned()];
     let config = analysis::AnalysisConfig::default();
-    let a = analysis::analyse("test", &names, &members, &points, &lineages, &config).unwrap();
+    let a = analysis::analyse("test", &names, &members, &points, &origins, &config).unwrap();
     a.check().unwrap();
-    assert_eq!(a.kmeans.k, 3);
-    assert_eq!(a.kmeans.split_by_lineage, 2);
+    assert_eq!((a.kmeans.k, a.kmeans.split_by, a.kmeans.split_families), (3, SplitBy::Lineage, 2));
     assert_eq!(a.families.len(), 5);
     for p in &a.policies {
         assert_eq!(p.lineage, lineage((p.policy - 100) as usize));
     }
+    let keys = |a: &Analysis, f: usize| -> BTreeSet<_> {
+        a.policies.iter().filter(|p| p.family == f).map(|p| (p.lineage, p.task)).collect()
+    };
     for (f, family) in a.families.iter().enumerate() {
-        let ls: BTreeSet<Option<usize>> = a.policies.iter().filter(|p| p.family == f).map(|p| p.lineage).collect();
+        let ls: BTreeSet<_> = keys(&a, f).into_iter().map(|k| k.0).collect();
         assert_eq!(ls.len(), 1, "family {f} mixes lineages {ls:?}");
         assert_eq!(family.simplices.len(), family.anchors.len() - 1);
     }
-    // Unknown lineages stay together; --mix-lineages keeps the clusters whole.
-    let unknown = analysis::analyse("test", &names, &members, &points, &[None; 30], &config).unwrap();
-    assert_eq!((unknown.families.len(), unknown.kmeans.split_by_lineage), (3, 0));
-    let mixed = analysis::AnalysisConfig { split_lineages: false, ..config };
-    let m = analysis::analyse("test", &names, &members, &points, &lineages, &mixed).unwrap();
-    assert_eq!((m.families.len(), m.kmeans.split_by_lineage), (3, 0));
+    // By task: one more family (lineage 0's two tasks), each family one task.
+    let by_task = analysis::AnalysisConfig { split: SplitBy::Task, ..config.clone() };
+    let t = analysis::analyse("test", &names, &members, &points, &origins, &by_task).unwrap();
+    t.check().unwrap();
+    assert_eq!((t.families.len(), t.kmeans.split_families), (6, 3));
+    for f in 0..t.families.len() {
+        assert_eq!(keys(&t, f).len(), 1, "family {f}: {:?}", keys(&t, f));
+    }
+    // Unknown origins stay together; SplitBy::None keeps the clusters whole.
+    let unknown =
+        analysis::analyse("test", &names, &members, &points, &[PolicyOrigin::default(); 30], &config).unwrap();
+    assert_eq!((unknown.families.len(), unknown.kmeans.split_families), (3, 0));
+    let mixed = analysis::AnalysisConfig { split: SplitBy::None, ..config };
+    let m = analysis::analyse("test", &names, &members, &points, &origins, &mixed).unwrap();
+    assert_eq!((m.families.len(), m.kmeans.split_families), (3, 0));
 }
 
 // --- the command ---------------------------------------------------------------------------
@@ -332,17 +346,26 @@ fn analyze_a_trained_run() {
         let ls: BTreeSet<_> = a.policies.iter().filter(|p| p.family == f).map(|p| p.lineage).collect();
         assert_eq!(ls.len(), 1, "family {f}: lineages {ls:?}");
     }
-    // A given k: one cluster, one family per lineage; with --mix-lineages one family.
+    // A given k: one cluster, one family per lineage; with --split none one family.
     let lineages: BTreeSet<_> = a.policies.iter().map(|p| p.lineage).collect();
     let o = pgmorl(&["analyze", run_s, "--k", "1", "--iterations", "300"]);
     assert!(o.status.success(), "{}", text(&o));
     let a: Analysis = serde_json::from_str(&std::fs::read_to_string(run.join("analysis.json")).unwrap()).unwrap();
     assert_eq!((a.kmeans.k, a.kmeans.chosen_by, a.families.len()), (1, ChosenBy::Given, lineages.len()));
-    assert_eq!(a.kmeans.split_by_lineage, lineages.len() - 1);
-    let o = pgmorl(&["analyze", run_s, "--k", "1", "--iterations", "300", "--mix-lineages"]);
+    assert_eq!(a.kmeans.split_families, lineages.len() - 1);
+    let o = pgmorl(&["analyze", run_s, "--k", "1", "--iterations", "300", "--split", "none"]);
     assert!(o.status.success(), "{}", text(&o));
     let a: Analysis = serde_json::from_str(&std::fs::read_to_string(run.join("analysis.json")).unwrap()).unwrap();
-    assert_eq!((a.kmeans.k, a.families.len(), a.kmeans.split_by_lineage), (1, 1, 0));
+    assert_eq!((a.kmeans.k, a.families.len(), a.kmeans.split_families), (1, 1, 0));
+    // By task: every family holds the checkpoints of one task, all recorded.
+    let o = pgmorl(&["analyze", run_s, "--iterations", "300", "--split", "task"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let a: Analysis = serde_json::from_str(&std::fs::read_to_string(run.join("analysis.json")).unwrap()).unwrap();
+    assert!(a.policies.iter().all(|p| p.task.is_some()));
+    for f in 0..a.families.len() {
+        let ts: BTreeSet<_> = a.policies.iter().filter(|p| p.family == f).map(|p| p.task).collect();
+        assert_eq!(ts.len(), 1, "family {f}: tasks {ts:?}");
+    }
 
     // Bad arguments: one line, exit status 2.
     let too_many = (ids.len() + 1).to_string();
@@ -358,6 +381,7 @@ fn analyze_a_trained_run() {
         vec!["analyze", run_s, "--iterations", "0"],
         vec!["analyze", run_s, "--iterations", "many"],
         vec!["analyze", run_s, "--k-max", "0"],
+        vec!["analyze", run_s, "--split", "family"],
     ] {
         let o = pgmorl(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
@@ -379,7 +403,7 @@ fn analyze_a_three_objective_run() {
     let run_s = dir.to_str().unwrap();
     let o = pgmorl(&["train", "--env", "point-mass-3obj", "--seed", "1", "--out", run_s]);
     assert!(o.status.success(), "{}", text(&o));
-    let o = pgmorl(&["analyze", run_s, "--k", "2", "--seed", "3", "--mix-lineages"]);
+    let o = pgmorl(&["analyze", run_s, "--k", "2", "--seed", "3", "--split", "none"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("triangles"), "{}", text(&o));
     let a: Analysis = serde_json::from_str(&std::fs::read_to_string(dir.join("analysis.json")).unwrap()).unwrap();

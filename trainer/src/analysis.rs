@@ -903,9 +903,10 @@ pub fn analyse(
         .flat_map(|c| {
             let mut parts: Vec<(_, Vec<usize>)> = Vec::new();
             for i in c {
-                match parts.iter_mut().find(|(k, _)| *k == key(i)) {
+                let key_i = key(i);
+                match parts.iter_mut().find(|(k, _)| *k == key_i) {
                     Some((_, part)) => part.push(i),
-                    None => parts.push((key(i), vec![i])),
+                    None => parts.push((key_i, vec![i])),
                 }
             }
             parts.into_iter().map(|(_, part)| part)

@@ -211,13 +211,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
             None => "no simplex".into(),
         };
         let first = result.policies.iter().find(|p| p.family == f);
-        let lineage = match (args.split, first.and_then(|p| p.lineage), first.and_then(|p| p.task)) {
+        let origin = match (args.split, first.and_then(|p| p.lineage), first.and_then(|p| p.task)) {
             (SplitBy::Lineage, Some(l), _) => format!(" (lineage {l})"),
             (SplitBy::Task, Some(l), Some((g, t))) => format!(" (lineage {l}, generation {g} task {t})"),
             _ => String::new(),
         };
         println!(
-            "family {f}{lineage}: {} anchors [{}{more}], {}, {pieces}",
+            "family {f}{origin}: {} anchors [{}{more}], {}, {pieces}",
             family.anchors.len(),
             shown.join(", "),
             ranges.join(", ")

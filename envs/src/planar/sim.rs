@@ -392,9 +392,7 @@ impl Sim {
     fn apply_torques(&mut self) {
         let mut k = 0;
         for i in 0..self.links.len() {
-            if self.model.bodies[i].hinge.is_none() {
-                continue;
-            }
+            let Some(hinge) = self.model.bodies[i].hinge else { continue };
             let l = self.links[i];
             let p = l.parent.unwrap_or(0);
             // Motor torque plus the joint spring `−k·q` (rest angle 0 as in the XML), evaluated at the
@@ -403,8 +401,7 @@ impl Sim {
             // adds `dt²·k` to the DoF's inertia instead, which at the HalfCheetah's dt 0.01 s is 0.024
             // kg·m² on bthigh against an armature of 0.1, and made every joint respond 10–15 % slower
             // than MuJoCo's in the first control step (issue 12).
-            let tau = self.torques[k]
-                - self.model.bodies[i].hinge.map_or(0.0, |h| h.stiffness) * (l.angle - self.links[p].angle);
+            let tau = self.torques[k] - hinge.stiffness * (l.angle - self.links[p].angle);
             k += 1;
             self.world.bodies[l.body].add_torque(tau, false);
             self.world.bodies[self.links[p].body].add_torque(-tau, false);

@@ -11,7 +11,8 @@ families.
         --episodes 1 --tolerance 1e9
 
 --tolerance is export's --simplex-tolerance in per cent: 1e9 keeps every simplex of the analysis
-(the raw blend quality), the default 5 leaves out those whose probes miss by more. With
+(the raw blend quality), the default 2 splits or leaves out those whose probes miss by more
+(--refine-depth, export's, default 2: how often a missing simplex is split at its midpoints). With
 --deterministic-reset, anchors are measured and verified from PGMORL's noise-free reset (one
 episode is then exact); without it, both use the noisy reset with --episodes episodes.
 Each run's files go to RUN/families-check/{none,lineage,task}.pgmf (and .json). Standard library only.
@@ -48,7 +49,8 @@ def main():
     p.add_argument("--env", default=None, help="environment (default: read from each run's config.toml)")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--deterministic-reset", action="store_true")
-    p.add_argument("--tolerance", default="5")
+    p.add_argument("--tolerance", default="2")
+    p.add_argument("--refine-depth", default="2")
     p.add_argument("--points", default="20")
     p.add_argument("--split", default="none,lineage,task", help="analyze's --split modes to compare")
     args = p.parse_args()
@@ -65,9 +67,9 @@ def main():
             file = os.path.join(out, f"{mode}.pgmf")
             reset = ["--deterministic-reset"] if args.deterministic_reset else []
             text = sh([args.pgmorl, "export", run, "--out", file, "--episodes", str(args.episodes),
-                       "--simplex-tolerance", args.tolerance] + reset)
-            m = re.search(r"(\d+) families, (\d+) anchors \((\d+) dropped as dominated\), (\d+) simplices \((\d+) left out", text)
-            fams, anchors, dropped, simplices, left_out = map(int, m.groups())
+                       "--simplex-tolerance", args.tolerance, "--refine-depth", args.refine_depth] + reset)
+            m = re.search(r"(\d+) families, (\d+) anchors \((\d+) of them measured blends; (\d+) dropped as dominated\), (\d+) simplices \((\d+) left out", text)
+            fams, anchors, blends, dropped, simplices, left_out = map(int, m.groups())
             v = errors(sh([args.pgmorl, "verify", file, "--env", env, "--points", args.points,
                            "--episodes", str(args.episodes)] + reset))
 
@@ -77,7 +79,7 @@ def main():
                 n, med, p90, mx = v[title]
                 return f"{med:.2f} / {p90:.2f} / {mx:.2f} ({n})"
 
-            rows.append((run, mode, fams, anchors, dropped, simplices, left_out,
+            rows.append((run, mode, fams, f"{anchors} ({blends} blends)", dropped, simplices, left_out,
                          cell("points on the continuous front"), cell("anchors alone (the noise floor)"),
                          cell("halfway blends across families")))
             print(f"{run} {mode}: done", file=sys.stderr, flush=True)

@@ -22,6 +22,10 @@ pub struct Anchor<'a> {
     pub objectives: &'a [f64],
     /// The weight it was trained for.
     pub weight: &'a Weight,
+    /// The record to store (observation mean, σ⁻¹, packed parameters: FORMAT.md §6) when it is
+    /// not `policy`'s own: a blend of a family's anchors, a policy the runtime itself would run,
+    /// for which `policy` (one of the blended ones) stands in for the shape. `None`: `policy`'s.
+    pub record: Option<&'a [f32]>,
 }
 
 /// Encodes `policy` as a one-anchor family file for environment `env` with `objective_names`, the
@@ -33,7 +37,7 @@ pub fn family_file(
     objectives: &[f64],
     weight: &Weight,
 ) -> Result<Vec<u8>, TrainerError> {
-    families_file(env, objective_names, &[vec![Anchor { policy, objectives, weight }]])
+    families_file(env, objective_names, &[vec![Anchor { policy, objectives, weight, record: None }]])
 }
 
 /// Encodes families of trained policies (each family a non-empty list of anchors) as one family file.
@@ -139,7 +143,19 @@ pub fn encode_families(
                 });
             }
             let d = anchor.policy.obs_dim();
-            let record = anchor.policy.record()?;
+            let record = match anchor.record {
+                Some(r) if r.len() == 2 * d + anchor.policy.architecture().param_count() => r.to_vec(),
+                Some(r) => {
+                    return Err(TrainerError::Export {
+                        reason: format!(
+                            "policy {a} of family {f}: a record of {} values, the policy's shape has {}",
+                            r.len(),
+                            2 * d + anchor.policy.architecture().param_count()
+                        ),
+                    });
+                }
+                None => anchor.policy.record()?,
+            };
             anchors.push(AnchorData {
                 objectives: anchor.objectives.iter().map(|&v| v as f32).collect(),
                 weight: anchor.weight.as_slice().to_vec(),
@@ -218,7 +234,8 @@ mod tests {
         let weights: Vec<Weight> =
             [[0.2, 0.8], [0.8, 0.2], [0.5, 0.5]].iter().map(|w| Weight::new(w).unwrap()).collect();
         let objs = [[1.0, 9.0], [9.0, 1.0], [3.0, 3.0]];
-        let anchor = |k: usize| Anchor { policy: &policies[k], objectives: &objs[k], weight: &weights[k] };
+        let anchor =
+            |k: usize| Anchor { policy: &policies[k], objectives: &objs[k], weight: &weights[k], record: None };
         // Family 0 given out of order: policy 1 (F₀ = 9) before policy 0 (F₀ = 1).
         let bytes = families_file("point-mass", &["x", "y"], &[vec![anchor(1), anchor(0)], vec![anchor(2)]]).unwrap();
         let aligned = AlignedBytes::new(&bytes);
@@ -245,14 +262,49 @@ mod tests {
         let small = Policy::new(4, 2, 2, &[8], &[8], 1).unwrap();
         let wide = Policy::new(4, 2, 2, &[16], &[8], 2).unwrap();
         let w = Weight::new(&[0.5, 0.5]).unwrap();
-        let a = Anchor { policy: &small, objectives: &[1.0, 2.0], weight: &w };
-        let b = Anchor { policy: &wide, objectives: &[2.0, 1.0], weight: &w };
+        let a = Anchor { policy: &small, objectives: &[1.0, 2.0], weight: &w, record: None };
+        let b = Anchor { policy: &wide, objectives: &[2.0, 1.0], weight: &w, record: None };
         let err = families_file("point-mass", &["x", "y"], &[vec![a, b]]).unwrap_err();
         assert!(matches!(err, TrainerError::Export { .. }), "{err}");
         let err = families_file("point-mass", &["x", "y"], &[vec![a], vec![]]).unwrap_err();
         assert!(err.to_string().contains("family 1 has no policies"), "{err}");
         assert!(families_file("point-mass", &["x", "y"], &[]).is_err());
-        let nan = Anchor { policy: &small, objectives: &[f64::NAN, 2.0], weight: &w };
+        let nan = Anchor { policy: &small, objectives: &[f64::NAN, 2.0], weight: &w, record: None };
         assert!(families_file("point-mass", &["x", "y"], &[vec![nan]]).is_err());
+    }
+
+    #[test]
+    fn a_blended_record_is_stored_as_given_and_checked_against_the_shape() {
+        let a = Policy::new(4, 2, 2, &[8], &[8], 1).unwrap();
+        let b = Policy::new(4, 2, 2, &[8], &[8], 2).unwrap();
+        let (ra, rb) = (a.record().unwrap(), b.record().unwrap());
+        let half: Vec<f32> = ra.iter().zip(&rb).map(|(x, y)| 0.5 * x + 0.5 * y).collect();
+        let w = Weight::new(&[0.5, 0.5]).unwrap();
+        let blend = Anchor { policy: &a, objectives: &[1.5, 1.5], weight: &w, record: Some(&half) };
+        let ends = [
+            Anchor { policy: &a, objectives: &[1.0, 2.0], weight: &w, record: None },
+            Anchor { policy: &b, objectives: &[2.0, 1.0], weight: &w, record: None },
+        ];
+        let family = ExportFamily { anchors: vec![ends[0], blend, ends[1]], simplices: vec![vec![0, 1], vec![1, 2]] };
+        let bytes = encode_families("point-mass", &["x", "y"], &[family]).unwrap();
+        let aligned = AlignedBytes::new(&bytes);
+        let file = FamilyFile::parse(aligned.as_bytes()).unwrap();
+        assert_eq!(file.anchor(0).unwrap().record, ra.as_slice());
+        assert_eq!(file.anchor(1).unwrap().record, half.as_slice());
+        assert_eq!(file.anchor(2).unwrap().record, rb.as_slice());
+        // The runtime at the blend's objectives runs the stored record.
+        let mut rt = pgmorl_runtime::Runtime::<{ crate::policy::MAX_WIDTH }>::streamed(file).unwrap();
+        rt.set_target(&[1.5, 1.5]).unwrap();
+        let obs = [0.3, -1.0, 0.5, 2.0];
+        let (mut got, mut want) = ([0.0; 2], [0.0; 2]);
+        rt.act(&obs, &mut got).unwrap();
+        pgmorl_runtime::mlp::act(&a.shape(true), &half, &obs, &mut want, &mut Scratch::new()).unwrap();
+        assert_eq!(got, want);
+        // A record of another length is a typed error, not a corrupt file.
+        let short = &half[..half.len() - 1];
+        let bad = Anchor { policy: &a, objectives: &[1.5, 1.5], weight: &w, record: Some(short) };
+        let err = encode_families("point-mass", &["x", "y"], &[ExportFamily { anchors: vec![bad], simplices: vec![] }])
+            .unwrap_err();
+        assert!(err.to_string().contains("record of"), "{err}");
     }
 }

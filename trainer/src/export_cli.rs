@@ -47,21 +47,32 @@ struct Sidecar<'a> {
     /// A simplex is kept when its blends (centre, and halfway to each vertex) achieve the
     /// objectives it promises within this relative error.
     simplex_tolerance: f64,
+    /// How many times a simplex that misses is split at its edges' midpoints, at most.
+    refine_depth: usize,
+    /// Midpoints measured and admitted to the front (the file holds those a kept simplex uses).
+    blends_measured: usize,
     simplices: Vec<SidecarSimplex>,
 }
 
-/// A simplex of the file checked at its centre and halfway from it to each vertex.
+/// A simplex checked at its centre and halfway from it to each vertex.
 #[derive(Serialize, Clone)]
 struct SidecarSimplex {
+    /// The file's family.
     family: usize,
-    /// Policy ids of its anchors.
-    policies: Vec<u64>,
+    /// 0 for a simplex of the analysis, d for a part of one split d times.
+    depth: usize,
+    /// Each vertex as archived policies with barycentric coordinates (one `[id, 1.0]` for an
+    /// anchor; a midpoint's two halves, and so on).
+    vertices: Vec<Vec<(u64, f64)>>,
     /// The blends tried.
     points: Vec<SidecarProbe>,
     /// The largest of their errors.
     error: f64,
-    /// Kept in the file (error within the tolerance); otherwise its anchors stay as points.
+    /// In the file (error within the tolerance).
     kept: bool,
+    /// `"kept"`, `"split"` (its parts follow, one depth deeper) or `"left out"` (its vertices
+    /// stay points of the front).
+    outcome: &'static str,
 }
 
 /// One blend of a simplex's anchors.
@@ -79,14 +90,125 @@ struct SidecarProbe {
 
 #[derive(Serialize, Clone)]
 struct SidecarAnchor {
+    /// The analysis's family.
     family: usize,
-    policy: u64,
+    /// The archived policy; `null` for a measured blend.
+    policy: Option<u64>,
+    /// The archived policies it is made of, with barycentric coordinates (`[[policy, 1.0]]` for
+    /// a policy).
+    blend_of: Vec<(u64, f64)>,
     /// Mean over the episodes: the objectives the file promises.
     objectives: Vec<f64>,
     /// Standard deviation over the episodes (0 for one episode).
     sd: Vec<f64>,
-    /// F(π) as the run archived it (its own evaluation episodes).
-    archived: Vec<f64>,
+    /// F(π) as the run archived it (its own evaluation episodes); `null` for a blend.
+    archived: Option<Vec<f64>>,
+}
+
+/// A point of the exported front: a kept anchor, or a measured blend of two of a family's nodes.
+struct Node<'p> {
+    /// The policy that gives it its shape (itself, or one of those it blends).
+    policy: &'p Policy,
+    /// Observation mean, σ⁻¹ and parameters, as the runtime runs it.
+    record: Vec<f32>,
+    weight: Weight,
+    row: SidecarAnchor,
+}
+
+/// The edges of a simplex in the order its split names the midpoints: ab (segment); ab, bc, ca.
+fn edges(simplex: &[usize]) -> Vec<(usize, usize)> {
+    match *simplex {
+        [a, b] => vec![(a, b)],
+        [a, b, c] => vec![(a, b), (b, c), (c, a)],
+        _ => Vec::new(),
+    }
+}
+
+/// Measures the halfway blend of family `f`'s nodes `u` and `v` and adds it as a node where it
+/// may join the front (see the refinement in [`from_run`]); its index, or `None`.
+#[allow(clippy::too_many_arguments)]
+fn midpoint(
+    nodes: &mut [Vec<Node<'_>>],
+    f: usize,
+    (u, v): (usize, usize),
+    m: usize,
+    shape: &pgmorl_format::PolicyShape<'_>,
+    env: &mut dyn MoEnv,
+    episodes: usize,
+    seed: u64,
+) -> Result<Option<usize>> {
+    let (a, b) = (&nodes[f][u], &nodes[f][v]);
+    let record: Vec<f32> = a.record.iter().zip(&b.record).map(|(x, y)| 0.5 * x + 0.5 * y).collect();
+    let each = crate::verify_cli::blend_each(shape, &[&record], &[1.0], env, episodes, seed)?;
+    let objectives = mean_of(&each, m);
+    let sd = sd_of(&each, &objectives);
+    let between = m != 2 || {
+        let (lo, hi) = (a.row.objectives[0].min(b.row.objectives[0]), a.row.objectives[0].max(b.row.objectives[0]));
+        lo < objectives[0] && objectives[0] < hi
+    };
+    let clash = nodes.iter().flatten().any(|n| {
+        metrics::dominates(&n.row.objectives, &objectives) || metrics::dominates(&objectives, &n.row.objectives)
+    });
+    let (a, b) = (&nodes[f][u], &nodes[f][v]);
+    println!(
+        "    midpoint of {} and {}: {}{}",
+        fmt_vertex(&a.row.blend_of),
+        fmt_vertex(&b.row.blend_of),
+        fmt_pm(&objectives, &sd),
+        if clash {
+            ": not on the front (dominated, or dominating a point of it)"
+        } else if !between {
+            ": not between its ends"
+        } else {
+            ""
+        }
+    );
+    if clash || !between {
+        return Ok(None);
+    }
+    let mut blend_of: Vec<(u64, f64)> = Vec::new();
+    for &(p, c) in a.row.blend_of.iter().chain(&b.row.blend_of) {
+        match blend_of.iter_mut().find(|(q, _)| *q == p) {
+            Some((_, total)) => *total += 0.5 * c,
+            None => blend_of.push((p, 0.5 * c)),
+        }
+    }
+    blend_of.sort_by_key(|&(p, _)| p);
+    let w: Vec<f32> = a.weight.as_slice().iter().zip(b.weight.as_slice()).map(|(x, y)| 0.5 * x + 0.5 * y).collect();
+    let node = Node {
+        policy: a.policy,
+        record,
+        weight: Weight::new(&w)?,
+        row: SidecarAnchor { family: a.row.family, policy: None, blend_of, objectives, sd, archived: None },
+    };
+    nodes[f].push(node);
+    Ok(Some(nodes[f].len() - 1))
+}
+
+fn mean_of(each: &[Vec<f64>], m: usize) -> Vec<f64> {
+    let k = each.len().max(1) as f64;
+    (0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / k).collect()
+}
+
+/// Sample standard deviation per objective (0 for fewer than two episodes).
+fn sd_of(each: &[Vec<f64>], mean: &[f64]) -> Vec<f64> {
+    let k = each.len() as f64;
+    (0..mean.len())
+        .map(|j| {
+            if each.len() < 2 {
+                return 0.0;
+            }
+            (each.iter().map(|e| (e[j] - mean[j]).powi(2)).sum::<f64>() / (k - 1.0)).sqrt()
+        })
+        .collect()
+}
+
+/// `12` for a policy, `(0.75·12 + 0.25·31)` for a blend.
+fn fmt_vertex(blend_of: &[(u64, f64)]) -> String {
+    match blend_of {
+        [(p, _)] => p.to_string(),
+        parts => format!("({})", parts.iter().map(|(p, c)| format!("{c:.3}·{p}")).collect::<Vec<_>>().join(" + ")),
+    }
 }
 
 /// The settings of `pgmorl export RUN`.
@@ -96,8 +218,10 @@ pub struct FromRun<'a> {
     pub episodes: usize,
     pub seed: Option<u64>,
     pub deterministic_reset: bool,
-    /// Relative error (a fraction) above which a simplex is left out.
+    /// Relative error (a fraction) above which a simplex is split, or left out.
     pub simplex_tolerance: f64,
+    /// How many times a simplex that misses is split at its edges' midpoints, at most.
+    pub refine_depth: usize,
 }
 
 pub fn from_run(args: FromRun<'_>) -> Result<()> {
@@ -151,23 +275,21 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
             let weight = Weight::new(&archived.weight.iter().map(|&w| w as f32).collect::<Vec<_>>())
                 .with_context(|| format!("weight of policy {id}"))?;
             let each = mopg::evaluate_each(&policy, &maker, args.episodes, seed)?;
-            let k = each.len() as f64;
-            let mean: Vec<f64> = (0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / k).collect();
-            let sd: Vec<f64> = (0..m)
-                .map(|j| {
-                    if each.len() < 2 {
-                        return 0.0;
-                    }
-                    (each.iter().map(|e| (e[j] - mean[j]).powi(2)).sum::<f64>() / (k - 1.0)).sqrt()
-                })
-                .collect();
+            let mean = mean_of(&each, m);
+            let sd = sd_of(&each, &mean);
             println!(
                 "  family {f} policy {id}: {} (archived {})",
                 fmt_pm(&mean, &sd),
                 archived.objectives.iter().map(|v| format!("{v:.1}")).collect::<Vec<_>>().join(", ")
             );
-            let row =
-                SidecarAnchor { family: f, policy: id, objectives: mean, sd, archived: archived.objectives.clone() };
+            let row = SidecarAnchor {
+                family: f,
+                policy: Some(id),
+                blend_of: vec![(id, 1.0)],
+                objectives: mean,
+                sd,
+                archived: Some(archived.objectives.clone()),
+            };
             members.push(Measured { family: f, policy_id: id, policy, weight, row });
         }
         measured.push(members);
@@ -176,19 +298,15 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     // Only non-dominated anchors, by the measured objectives over the whole file.
     let all: Vec<Vec<f64>> = measured.iter().flatten().map(|a| a.row.objectives.clone()).collect();
     let mut dropped = Vec::new();
-    let mut families: Vec<ExportFamily<'_>> = Vec::new();
-    let mut kept_rows = Vec::new();
+    // The file's families as nodes (the kept anchors, later also measured blends) and simplices
+    // over them (family-local node indices).
+    let mut nodes: Vec<Vec<Node>> = Vec::new();
+    let mut analysed: Vec<Vec<Vec<usize>>> = Vec::new();
     for (members, family) in measured.iter().zip(&analysis.families) {
-        let keep: Vec<bool> =
-            members.iter().map(|a| !all.iter().any(|o| metrics::dominates(o, &a.row.objectives))).collect();
-        let mut anchors = Vec::new();
         let mut local = vec![None; members.len()];
+        let mut kept = Vec::new();
         for (i, a) in members.iter().enumerate() {
-            if keep[i] {
-                local[i] = Some(anchors.len() as u16);
-                anchors.push(Anchor { policy: &a.policy, objectives: &a.row.objectives, weight: &a.weight });
-                kept_rows.push(a.row.clone());
-            } else {
+            if all.iter().any(|o| metrics::dominates(o, &a.row.objectives)) {
                 println!(
                     "  dropped family {} policy {}: dominated (measured {})",
                     a.family,
@@ -196,106 +314,178 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
                     fmt_pm(&a.row.objectives, &a.row.sd)
                 );
                 dropped.push(a.row.clone());
+                continue;
             }
+            local[i] = Some(kept.len());
+            kept.push(Node {
+                policy: &a.policy,
+                record: a.policy.record()?,
+                weight: a.weight.clone(),
+                row: a.row.clone(),
+            });
         }
-        if anchors.is_empty() {
+        if kept.is_empty() {
             continue;
         }
         let simplices = if m == 2 {
             // A chain along the measured front: sort by the first objective, join neighbours.
-            let mut order: Vec<usize> = (0..anchors.len()).collect();
-            order.sort_by(|&a, &b| anchors[a].objectives[0].total_cmp(&anchors[b].objectives[0]));
-            anchors = order.iter().map(|&i| anchors[i]).collect();
-            (1..anchors.len()).map(|i| vec![(i - 1) as u16, i as u16]).collect()
+            kept.sort_by(|a, b| a.row.objectives[0].total_cmp(&b.row.objectives[0]));
+            (1..kept.len()).map(|i| vec![i - 1, i]).collect()
         } else {
             // The analysis's triangulation, less the simplices that lost a vertex (an anchor left
             // without one is a lone point of the front, FORMAT.md §9).
             family
                 .simplices
                 .iter()
-                .filter_map(|s| {
-                    s.iter().map(|&v| local.get(v as usize).copied().flatten()).collect::<Option<Vec<u16>>>()
-                })
+                .filter_map(|s| s.iter().map(|&v| local.get(v as usize).copied().flatten()).collect())
                 .collect()
         };
-        families.push(ExportFamily { anchors, simplices });
+        nodes.push(kept);
+        analysed.push(simplices);
     }
-    let mut bytes = export::encode_families(&env, spec.objective_names, &families)?;
+    let Some(first) = nodes.iter().flatten().next() else {
+        return Err(usage("every anchor of the analysis was dropped; nothing to export"));
+    };
+    let shape_of = first.policy;
 
     // The promise between the anchors, measured: blends of each simplex's anchors (the runtime's
-    // MLP) at its centre and halfway to each vertex, over the same episodes. Parameters of policies from different lineages need
-    // not interpolate (paper §3.5: only a family's do); a simplex whose blend misses what it
-    // promises by more than the tolerance is left out, and its anchors stay points of the front.
+    // MLP) at its centre and halfway to each vertex, over the same episodes. Parameters need not
+    // interpolate (paper §3.5: only a family's do, and siblings trained under different weights
+    // drift apart): a simplex whose blends miss what it promises by more than the tolerance is
+    // split at the midpoints of its edges, blends measured as points of the front of their own,
+    // and its parts are checked in turn, `refine_depth` times at most. A midpoint joins the front
+    // only where no node dominates it and it dominates none (for 2 objectives, also only between
+    // its edge's ends, so the chain stays a chain); a simplex that cannot be split, or whose parts
+    // still miss at the last depth, is left out, and its vertices stay points of the front.
     let mut checked = Vec::new();
-    {
-        let aligned = pgmorl_format::AlignedBytes::new(&bytes);
-        let file = pgmorl_format::FamilyFile::parse(aligned.as_bytes())
-            .map_err(|e| anyhow::anyhow!("the encoded file does not parse: {e:?}"))?;
-        let mut env_for_blends = maker()?;
-        let ids: Vec<Vec<u64>> = families
-            .iter()
-            .map(|f| {
-                f.anchors
-                    .iter()
-                    .map(|a| {
-                        measured.iter().flatten().find(|m| std::ptr::eq(&m.policy, a.policy)).map_or(0, |m| m.policy_id)
-                    })
-                    .collect()
-            })
-            .collect();
-        for (f, family) in families.iter().enumerate() {
-            let first = file.family(f).map(|x| x.first_anchor()).context("family")?;
-            for simplex in &family.simplices {
-                let global: Vec<usize> = simplex.iter().map(|&v| first + v as usize).collect();
-                let anchors: Vec<_> =
-                    global.iter().map(|&a| file.anchor(a)).collect::<Option<Vec<_>>>().context("anchor")?;
-                let records: Vec<&[f32]> = anchors.iter().map(|a| a.record).collect();
-                let k = records.len();
-                // The centre, and halfway from the centre to each vertex (a segment: λ = ¼, ½, ¾).
-                let centre = vec![1.0 / k as f64; k];
-                let mut probes = vec![centre.clone()];
-                for v in 0..k {
-                    probes.push((0..k).map(|u| 0.5 * centre[u] + if u == v { 0.5 } else { 0.0 }).collect());
-                }
-                let mut points = Vec::new();
-                for lambda in probes {
-                    let coords: Vec<f32> = lambda.iter().map(|&l| l as f32).collect();
-                    let achieved = crate::verify_cli::blend_episodes(
-                        &file,
-                        &records,
-                        &coords,
-                        env_for_blends.as_mut(),
-                        args.episodes,
-                        seed,
-                    )?;
-                    let predicted: Vec<f64> = (0..m)
-                        .map(|j| anchors.iter().zip(&lambda).map(|(a, l)| l * f64::from(a.objectives[j])).sum())
-                        .collect();
-                    let error = crate::verify_cli::relative_error(&predicted, &achieved);
-                    points.push(SidecarProbe { coords: lambda, predicted, achieved, error });
-                }
-                let error = points.iter().map(|p| p.error).fold(0.0, f64::max);
-                let kept = error <= args.simplex_tolerance;
-                let policies: Vec<u64> = simplex.iter().map(|&v| ids[f][v as usize]).collect();
-                let errors: Vec<String> = points.iter().map(|p| format!("{:.2}", 100.0 * p.error)).collect();
-                println!(
-                    "  family {f} simplex of policies {policies:?}: blends at {} points miss by {} %{}",
-                    points.len(),
-                    errors.join(", "),
-                    if kept { "" } else { ": left out" }
-                );
-                checked.push(SidecarSimplex { family: f, policies, points, error, kept });
+    let mut kept_simplices: Vec<Vec<Vec<usize>>> = vec![Vec::new(); nodes.len()];
+    let mut env_for_blends = maker()?;
+    let shape = shape_of.shape(true);
+    let mut blends = 0usize;
+    for f in 0..nodes.len() {
+        let mut midpoints: std::collections::BTreeMap<(usize, usize), Option<usize>> = Default::default();
+        let mut todo: Vec<(Vec<usize>, usize)> = analysed[f].iter().rev().map(|s| (s.clone(), 0)).collect();
+        while let Some((simplex, depth)) = todo.pop() {
+            let k = simplex.len();
+            // The centre, and halfway from the centre to each vertex (a segment: λ = ¼, ½, ¾).
+            let centre = vec![1.0 / k as f64; k];
+            let mut probes = vec![centre.clone()];
+            for v in 0..k {
+                probes.push((0..k).map(|u| 0.5 * centre[u] + if u == v { 0.5 } else { 0.0 }).collect());
             }
+            let records: Vec<&[f32]> = simplex.iter().map(|&v| nodes[f][v].record.as_slice()).collect();
+            let mut points = Vec::new();
+            for lambda in probes {
+                let coords: Vec<f32> = lambda.iter().map(|&l| l as f32).collect();
+                let each = crate::verify_cli::blend_each(
+                    &shape,
+                    &records,
+                    &coords,
+                    env_for_blends.as_mut(),
+                    args.episodes,
+                    seed,
+                )?;
+                let achieved = mean_of(&each, m);
+                let predicted: Vec<f64> = (0..m)
+                    .map(|j| simplex.iter().zip(&lambda).map(|(&v, l)| l * nodes[f][v].row.objectives[j]).sum())
+                    .collect();
+                let error = crate::verify_cli::relative_error(&predicted, &achieved);
+                points.push(SidecarProbe { coords: lambda, predicted, achieved, error });
+            }
+            let error = points.iter().map(|p| p.error).fold(0.0, f64::max);
+            let kept = error <= args.simplex_tolerance;
+            let vertices: Vec<Vec<(u64, f64)>> = simplex.iter().map(|&v| nodes[f][v].row.blend_of.clone()).collect();
+            let mut outcome = if kept { "kept" } else { "left out" };
+            if kept {
+                kept_simplices[f].push(simplex.clone());
+            } else if depth < args.refine_depth {
+                // Split at the midpoint of every edge (measured once per edge).
+                let mut mids = Vec::new();
+                for (u, v) in edges(&simplex) {
+                    let key = (u.min(v), u.max(v));
+                    let mid = match midpoints.get(&key) {
+                        Some(&mid) => mid,
+                        None => {
+                            let mid =
+                                midpoint(&mut nodes, f, key, m, &shape, env_for_blends.as_mut(), args.episodes, seed)?;
+                            if mid.is_some() {
+                                blends += 1;
+                            }
+                            midpoints.insert(key, mid);
+                            mid
+                        }
+                    };
+                    mids.push(mid);
+                }
+                if let Some(mids) = mids.into_iter().collect::<Option<Vec<usize>>>() {
+                    outcome = "split";
+                    let parts: Vec<Vec<usize>> = match (simplex.as_slice(), mids.as_slice()) {
+                        (&[a, b], &[ab]) => vec![vec![a, ab], vec![ab, b]],
+                        // Edges ab, bc, ca: three corner triangles and the middle one.
+                        (&[a, b, c], &[ab, bc, ca]) => {
+                            vec![vec![a, ab, ca], vec![ab, b, bc], vec![ca, bc, c], vec![ab, bc, ca]]
+                        }
+                        _ => Vec::new(),
+                    };
+                    todo.extend(parts.into_iter().rev().map(|p| (p, depth + 1)));
+                }
+            }
+            let errors: Vec<String> = points.iter().map(|p| format!("{:.2}", 100.0 * p.error)).collect();
+            println!(
+                "  family {f} simplex {}: blends at {} points miss by {} %{}",
+                vertices.iter().map(|v| fmt_vertex(v)).collect::<Vec<_>>().join(" – "),
+                points.len(),
+                errors.join(", "),
+                match outcome {
+                    "kept" => "",
+                    "split" => ": split at its midpoints",
+                    _ => ": left out",
+                }
+            );
+            checked.push(SidecarSimplex { family: f, depth, vertices, points, error, kept, outcome });
         }
     }
-    let mut verdicts = checked.iter().map(|c| c.kept);
-    let left_out = checked.iter().filter(|c| !c.kept).count();
-    if left_out > 0 {
-        for family in families.iter_mut() {
-            family.simplices.retain(|_| verdicts.next().unwrap_or(true));
+    let left_out = checked.iter().filter(|c| c.outcome == "left out").count();
+
+    // The file: every family's anchors and the blends its kept simplices use (a 2-objective chain
+    // in the order of the first objective again), with the kept simplices.
+    let mut kept_rows = Vec::new();
+    let mut order: Vec<Vec<usize>> = Vec::new();
+    for (f, family) in nodes.iter().enumerate() {
+        let used: Vec<bool> = (0..family.len())
+            .map(|i| family[i].row.policy.is_some() || kept_simplices[f].iter().any(|s| s.contains(&i)))
+            .collect();
+        let mut keep: Vec<usize> = (0..family.len()).filter(|&i| used[i]).collect();
+        if m == 2 {
+            keep.sort_by(|&a, &b| family[a].row.objectives[0].total_cmp(&family[b].row.objectives[0]));
         }
-        bytes = export::encode_families(&env, spec.objective_names, &families)?;
+        kept_rows.extend(keep.iter().map(|&i| family[i].row.clone()));
+        order.push(keep);
     }
+    let families: Vec<ExportFamily<'_>> = nodes
+        .iter()
+        .zip(&order)
+        .zip(&kept_simplices)
+        .map(|((family, keep), simplices)| {
+            let position = |i: usize| keep.iter().position(|&k| k == i).unwrap_or(0) as u16;
+            ExportFamily {
+                anchors: keep
+                    .iter()
+                    .map(|&i| {
+                        let n = &family[i];
+                        Anchor {
+                            policy: n.policy,
+                            objectives: &n.row.objectives,
+                            weight: &n.weight,
+                            record: n.row.policy.is_none().then_some(n.record.as_slice()),
+                        }
+                    })
+                    .collect(),
+                simplices: simplices.iter().map(|s| s.iter().map(|&v| position(v)).collect()).collect(),
+            }
+        })
+        .collect();
+    let bytes = export::encode_families(&env, spec.objective_names, &families)?;
     let points: Vec<&[f64]> = families.iter().flat_map(|f| f.anchors.iter().map(|a| a.objectives)).collect();
     let reference = export::reference_point(&points);
     export::write_atomically(args.out, &bytes).with_context(|| format!("--out {}", args.out.display()))?;
@@ -312,6 +502,8 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         anchors: kept_rows,
         dropped,
         simplex_tolerance: args.simplex_tolerance,
+        refine_depth: args.refine_depth,
+        blends_measured: blends,
         simplices: checked,
     };
     let side = sidecar_path(args.out);
@@ -319,10 +511,11 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     export::write_atomically(&side, json.as_bytes()).with_context(|| format!("writing {}", side.display()))?;
     let origin = vec![0.0; m];
     println!(
-        "family file written to {}: {} families, {} anchors ({} dropped as dominated), {} simplices ({left_out} left out: blend error above {:.1} %), {} bytes; hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
+        "family file written to {}: {} families, {} anchors ({} of them measured blends; {} dropped as dominated), {} simplices ({left_out} left out: blend error above {:.1} %), {} bytes; hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
         args.out.display(),
         families.len(),
         points.len(),
+        sidecar.anchors.iter().filter(|a| a.policy.is_none()).count(),
         sidecar.dropped.len(),
         families.iter().map(|f| f.simplices.len()).sum::<usize>(),
         100.0 * args.simplex_tolerance,

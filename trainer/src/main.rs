@@ -190,11 +190,16 @@ enum Command {
         /// robots), for comparisons with the paper.
         #[arg(long, conflicts_with = "families")]
         deterministic_reset: bool,
-        /// With RUN: leave out a simplex whose blends (its centre, and halfway from it to each
-        /// vertex) miss the promised objectives by more than this relative error, in per cent (its
-        /// anchors stay points of the front).
-        #[arg(long, default_value_t = 5.0, conflicts_with = "families")]
+        /// With RUN: a simplex whose blends (its centre, and halfway from it to each vertex) miss
+        /// the promised objectives by more than this relative error, in per cent, is split at its
+        /// edges' measured midpoints (up to --refine-depth times), or left out (its anchors stay
+        /// points of the front).
+        #[arg(long, default_value_t = 2.0, conflicts_with = "families")]
         simplex_tolerance: f64,
+        /// With RUN: how many times a simplex that misses may be split at its edges' midpoints
+        /// (0: never; each split measures a blend per edge as a point of the front).
+        #[arg(long, default_value_t = 2, conflicts_with = "families")]
+        refine_depth: usize,
     },
     /// Check a family file's promise: run the runtime's blended policy at points sampled along
     /// the continuous front, at the anchors (the noise floor) and across families, and report the
@@ -394,7 +399,16 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 println!("family file written to {}", path.display());
             }
         }
-        Command::Export { run: Some(run), out, episodes, seed, deterministic_reset, simplex_tolerance, .. } => {
+        Command::Export {
+            run: Some(run),
+            out,
+            episodes,
+            seed,
+            deterministic_reset,
+            simplex_tolerance,
+            refine_depth,
+            ..
+        } => {
             if !(simplex_tolerance.is_finite() && simplex_tolerance >= 0.0) {
                 return Err(usage(format!("--simplex-tolerance {simplex_tolerance}: expected a percentage ≥ 0")));
             }
@@ -406,6 +420,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 seed,
                 deterministic_reset,
                 simplex_tolerance,
+                refine_depth,
             })?
         }
         Command::Export { env, families, out, pareto, .. } => {
@@ -445,7 +460,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                     if pareto && all.iter().any(|o| metrics::dominates(o, objectives)) {
                         println!("dropped {}: dominated (objectives {objectives:?})", dir.display());
                     } else {
-                        kept.push(export::Anchor { policy, objectives, weight });
+                        kept.push(export::Anchor { policy, objectives, weight, record: None });
                     }
                 }
                 if !kept.is_empty() {

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, anyhow};
 use pgmorl_envs::MoEnv;
-use pgmorl_format::{AlignedBytes, FamilyFile};
+use pgmorl_format::{AlignedBytes, FamilyFile, PolicyShape};
 use pgmorl_runtime::{Runtime, Scratch, mlp};
 use pgmorl_trainer::mopg;
 use pgmorl_trainer::policy::MAX_WIDTH;
@@ -59,22 +59,21 @@ pub(crate) fn relative_error(predicted: &[f64], achieved: &[f64]) -> f64 {
     diff / norm(&mut predicted.iter().copied()).max(f64::MIN_POSITIVE)
 }
 
-/// Mean objectives of `k` episodes of the blend of `records` with barycentric `coords` (the
-/// runtime's MLP, as on the robot).
-pub(crate) fn blend_episodes(
-    file: &FamilyFile<'_>,
+/// The objectives of each of `k` episodes of the blend of `records` with barycentric `coords` (the
+/// runtime's MLP, as on the robot), episode `e` reset with `mopg::eval_seed(seed, e)`.
+pub(crate) fn blend_each(
+    shape: &PolicyShape<'_>,
     records: &[&[f32]],
     coords: &[f32],
     env: &mut dyn MoEnv,
     k: usize,
     seed: u64,
-) -> Result<Vec<f64>> {
-    let shape = file.shape();
+) -> Result<Vec<Vec<f64>>> {
     let mut scratch = Scratch::<MAX_WIDTH>::new();
     let mut act = |obs: &[f32], action: &mut [f32]| {
-        mlp::act_blend(&shape, records, coords, obs, action, &mut scratch).map_err(|e| anyhow!("act: {e}"))
+        mlp::act_blend(shape, records, coords, obs, action, &mut scratch).map_err(|e| anyhow!("act: {e}"))
     };
-    episodes(env, &mut act, k, seed)
+    episodes_each(env, &mut act, k, seed)
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -100,7 +99,8 @@ pub fn run(args: Args) -> Result<()> {
     let mut env = maker()?;
     let m = file.num_objectives();
     let run = |records: &[&[f32]], coords: &[f32], env: &mut Box<dyn MoEnv>| -> Result<Vec<f64>> {
-        blend_episodes(&file, records, coords, env.as_mut(), args.episodes, args.seed)
+        let each = blend_each(&file.shape(), records, coords, env.as_mut(), args.episodes, args.seed)?;
+        Ok((0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / each.len().max(1) as f64).collect())
     };
     let k = args.episodes;
     println!(
@@ -219,10 +219,18 @@ type Act<'a> = dyn FnMut(&[f32], &mut [f32]) -> Result<()> + 'a;
 
 /// Mean returns of `k` episodes of `act` in `env`, episode `e` reset with `mopg::eval_seed(seed, e)`.
 fn episodes(env: &mut dyn MoEnv, act: &mut Act<'_>, k: usize, seed: u64) -> Result<Vec<f64>> {
+    let each = episodes_each(env, act, k, seed)?;
+    let m = env.spec().num_objectives;
+    Ok((0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / k.max(1) as f64).collect())
+}
+
+/// The returns of each of `k` episodes of `act` in `env`, episode `e` reset with `mopg::eval_seed(seed, e)`.
+fn episodes_each(env: &mut dyn MoEnv, act: &mut Act<'_>, k: usize, seed: u64) -> Result<Vec<Vec<f64>>> {
     let spec = env.spec().clone();
-    let mut total = vec![0.0f64; spec.num_objectives];
+    let mut all = Vec::with_capacity(k);
     let mut action = vec![0.0f32; spec.act_dim];
     for e in 0..k {
+        let mut total = vec![0.0f64; spec.num_objectives];
         let mut obs = env.reset(mopg::eval_seed(seed, e));
         for _ in 0..spec.horizon.max(1) {
             act(&obs, &mut action)?;
@@ -235,8 +243,9 @@ fn episodes(env: &mut dyn MoEnv, act: &mut Act<'_>, k: usize, seed: u64) -> Resu
                 break;
             }
         }
+        all.push(total);
     }
-    Ok(total.into_iter().map(|t| t / k as f64).collect())
+    Ok(all)
 }
 
 /// Every simplex of the file: (family, global anchor indices).

@@ -197,7 +197,7 @@ fn export_of_an_analysed_run_keeps_its_promises() {
             assert!(!(g.iter().zip(f).all(|(g, f)| g >= f) && g != f), "anchor {b} dominates anchor {a}");
         }
     }
-    for row in rows {
+    for row in rows.iter().filter(|r| !r["policy"].is_null()) {
         let measured: Vec<f64> = row["objectives"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         let archived: Vec<f64> = row["archived"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         for (m, a) in measured.iter().zip(&archived) {
@@ -207,21 +207,52 @@ fn export_of_an_analysed_run_keeps_its_promises() {
             );
         }
     }
-    // Every simplex of the analysis was tried at its centre and halfway to each vertex; the file
-    // holds exactly those whose worst blend is within the tolerance (5 %).
+    // Every simplex tried was probed at its centre and halfway to each vertex; the file holds
+    // exactly those whose worst blend is within the tolerance (2 %), and each one that missed was
+    // split (its two parts follow, one depth deeper) or left out.
     let simplex_count = |f: &pgmorl_format::FamilyFile<'_>| f.families().map(|x| x.num_simplices()).sum::<usize>();
     let checks = sidecar["simplices"].as_array().unwrap();
-    let kept_families: usize = (0..parsed.num_families()).count();
-    assert!(kept_families >= 1);
+    assert!(parsed.num_families() >= 1);
     for c in checks {
         let points = c["points"].as_array().unwrap();
         assert_eq!(points.len(), 3, "{c}");
         let worst = points.iter().map(|p| p["error"].as_f64().unwrap()).fold(0.0, f64::max);
         assert_eq!(c["error"].as_f64().unwrap(), worst);
-        assert_eq!(c["kept"].as_bool().unwrap(), worst <= 0.05, "{c}");
+        assert_eq!(c["kept"].as_bool().unwrap(), worst <= 0.02, "{c}");
+        assert_eq!(c["kept"].as_bool().unwrap(), c["outcome"] == "kept", "{c}");
+        assert!(c["depth"].as_u64().unwrap() <= 2, "{c}");
     }
+    let count = |outcome: &str, depth: u64| {
+        checks.iter().filter(|c| c["outcome"] == outcome && c["depth"].as_u64() == Some(depth)).count()
+    };
+    for depth in 0..2 {
+        let parts = checks.iter().filter(|c| c["depth"].as_u64() == Some(depth + 1)).count();
+        assert_eq!(parts, 2 * count("split", depth), "a split segment has two parts");
+    }
+    assert_eq!(count("split", 2), 0, "--refine-depth 2: no split at the last depth");
     let kept = checks.iter().filter(|c| c["kept"].as_bool().unwrap()).count();
     assert_eq!(simplex_count(&parsed), kept);
+    // A measured blend is, in the file, the blend of the archived policies it names.
+    let record = |a: usize| {
+        let x = parsed.anchor(a).unwrap();
+        x.record.to_vec()
+    };
+    for (a, row) in rows.iter().enumerate().filter(|(_, r)| r["policy"].is_null()) {
+        let parts = row["blend_of"].as_array().unwrap();
+        assert!(parts.len() >= 2, "{row}");
+        let mut expected = vec![0.0f64; record(a).len()];
+        for part in parts {
+            let (id, c) = (part[0].as_u64().unwrap(), part[1].as_f64().unwrap());
+            let b = rows.iter().position(|r| r["policy"].as_u64() == Some(id)).expect("its policies are anchors");
+            for (e, v) in expected.iter_mut().zip(record(b)) {
+                *e += c * f64::from(v);
+            }
+        }
+        for (e, v) in expected.iter().zip(record(a)) {
+            assert!((e - f64::from(v)).abs() <= 1e-5 * e.abs().max(1.0), "blend {a}: {e} against {v}");
+        }
+    }
+    let policies = rows.iter().filter(|r| !r["policy"].is_null()).count();
     // With no tolerance at all, only exact blends would stay: none do, the anchors remain.
     let strict = dir.join("strict.pgmf");
     let o = pgmorl(&[
@@ -237,7 +268,7 @@ fn export_of_an_analysed_run_keeps_its_promises() {
     assert!(o.status.success(), "{}", text(&o));
     let strict_bytes = pgmorl_format::AlignedBytes::new(&std::fs::read(&strict).unwrap());
     let strict_file = pgmorl_format::FamilyFile::parse(strict_bytes.as_bytes()).unwrap();
-    assert_eq!((simplex_count(&strict_file), strict_file.num_anchors()), (0, parsed.num_anchors()));
+    assert_eq!((simplex_count(&strict_file), strict_file.num_anchors()), (0, policies));
     for bad in ["-1", "nan"] {
         let o = pgmorl(&["export", run_s, "--out", file_s, "--simplex-tolerance", bad]);
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));

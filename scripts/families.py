@@ -14,7 +14,9 @@ families.
 (the raw blend quality), the default 2 splits or leaves out those whose probes miss by more
 (--refine-depth, export's, default 2: how often a missing simplex is split at its midpoints). With
 --deterministic-reset, anchors are measured and verified from PGMORL's noise-free reset (one
-episode is then exact); without it, both use the noisy reset with --episodes episodes.
+episode is then exact); without it, both use the noisy reset with --episodes episodes (export: the
+reset the run evaluated from, unless --noisy-reset; a run trained with the deterministic reset is
+then measured and verified under noise, as a robot would run it).
 Each run's files go to RUN/families-check/{none,lineage,task}.pgmf (and .json). Standard library only.
 """
 
@@ -49,6 +51,8 @@ def main():
     p.add_argument("--env", default=None, help="environment (default: read from each run's config.toml)")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--deterministic-reset", action="store_true")
+    p.add_argument("--noisy-reset", action="store_true",
+                   help="export from the noisy reset although the run evaluated from the deterministic one")
     p.add_argument("--tolerance", default="2")
     p.add_argument("--refine-depth", default="2")
     p.add_argument("--points", default="20")
@@ -66,8 +70,9 @@ def main():
             sh([args.pgmorl, "analyze", run, "--split", mode])
             file = os.path.join(out, f"{mode}.pgmf")
             reset = ["--deterministic-reset"] if args.deterministic_reset else []
+            export_reset = ["--noisy-reset"] if args.noisy_reset else reset
             text = sh([args.pgmorl, "export", run, "--out", file, "--episodes", str(args.episodes),
-                       "--simplex-tolerance", args.tolerance, "--refine-depth", args.refine_depth] + reset)
+                       "--simplex-tolerance", args.tolerance, "--refine-depth", args.refine_depth] + export_reset)
             m = re.search(r"(\d+) families, (\d+) anchors \((\d+) of them measured blends; (\d+) dropped as dominated\), (\d+) simplices \((\d+) left out", text)
             fams, anchors, blends, dropped, simplices, left_out = map(int, m.groups())
             v = errors(sh([args.pgmorl, "verify", file, "--env", env, "--points", args.points,

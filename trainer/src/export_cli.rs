@@ -217,7 +217,9 @@ pub struct FromRun<'a> {
     pub out: &'a Path,
     pub episodes: usize,
     pub seed: Option<u64>,
-    pub deterministic_reset: bool,
+    /// Evaluate from the deterministic reset (`Some(true)`), the noisy one (`Some(false)`), or
+    /// the one the run evaluated from (`None`).
+    pub deterministic_reset: Option<bool>,
     /// Relative error (a fraction) above which a simplex is split, or left out.
     pub simplex_tolerance: f64,
     /// How many times a simplex that misses is split at its edges' midpoints, at most.
@@ -240,8 +242,8 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     }
     let env = state.env.clone();
     let spec = make_env(&env).map_err(|e| usage(format!("the run's env {env}: {e}")))?.spec().clone();
-    // A run evaluated from the deterministic reset is exported the same way.
-    let deterministic = args.deterministic_reset || state.config.mopg.eval_deterministic_reset;
+    // By default a run is exported from the reset it was evaluated from.
+    let deterministic = args.deterministic_reset.unwrap_or(state.config.mopg.eval_deterministic_reset);
     let maker = env_maker(&env, deterministic)?;
     // Default: the run's own evaluation seed, so the first episodes are those the archive measured.
     let seed = args.seed.unwrap_or_else(|| evolution::eval_seed(state.seed));

@@ -187,9 +187,13 @@ enum Command {
         #[arg(long, conflicts_with = "families")]
         seed: Option<u64>,
         /// With RUN: evaluate from PGMORL's deterministic reset (no initial-state noise; planar
-        /// robots), for comparisons with the paper.
+        /// robots), for comparisons with the paper. Default: the reset the run evaluated from.
         #[arg(long, conflicts_with = "families")]
         deterministic_reset: bool,
+        /// With RUN: evaluate from the noisy reset (the robot's situation) although the run
+        /// evaluated from the deterministic one.
+        #[arg(long, conflicts_with_all = ["families", "deterministic_reset"])]
+        noisy_reset: bool,
         /// With RUN: a simplex whose blends (its centre, and halfway from it to each vertex) miss
         /// the promised objectives by more than this relative error, in per cent, is split at its
         /// edges' measured midpoints (up to --refine-depth times), or left out (its anchors stay
@@ -405,6 +409,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             episodes,
             seed,
             deterministic_reset,
+            noisy_reset,
             simplex_tolerance,
             refine_depth,
             ..
@@ -418,7 +423,11 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 out: &out,
                 episodes,
                 seed,
-                deterministic_reset,
+                deterministic_reset: match (deterministic_reset, noisy_reset) {
+                    (true, _) => Some(true),
+                    (_, true) => Some(false),
+                    _ => None,
+                },
                 simplex_tolerance,
                 refine_depth,
             })?

@@ -273,6 +273,15 @@ fn export_of_an_analysed_run_keeps_its_promises() {
         let o = pgmorl(&["export", run_s, "--out", file_s, "--simplex-tolerance", bad]);
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     }
+    let o = pgmorl(&["export", run_s, "--out", file_s, "--deterministic-reset", "--noisy-reset"]);
+    assert_eq!(o.status.code(), Some(2), "one reset or the other: {}", text(&o));
+    // The point mass has no deterministic reset: its run is exported from the noisy one either way.
+    let o = pgmorl(&["export", run_s, "--out", strict.to_str().unwrap(), "--episodes", &episodes, "--noisy-reset"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let noisy: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("strict.pgmf.json")).unwrap()).unwrap();
+    assert_eq!(noisy["deterministic_reset"], false);
+    assert!(noisy["anchors"].as_array().unwrap().len() >= policies);
     // `verify` runs the runtime at the anchors and at points along the file's front.
     let o = pgmorl(&["verify", file_s, "--env", "point-mass", "--points", "6", "--episodes", "2"]);
     assert!(o.status.success(), "{}", text(&o));

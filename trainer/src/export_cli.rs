@@ -492,7 +492,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     let reference = export::reference_point(&points);
     export::write_atomically(args.out, &bytes).with_context(|| format!("--out {}", args.out.display()))?;
     let sidecar = Sidecar {
-        format: "pgmorl-export/1",
+        format: "pgmorl-export/2",
         run: run.display().to_string(),
         env: &env,
         objective_names: spec.objective_names,

@@ -140,7 +140,7 @@ fn midpoint(
     let (a, b) = (&nodes[f][u], &nodes[f][v]);
     let record: Vec<f32> = a.record.iter().zip(&b.record).map(|(x, y)| 0.5 * x + 0.5 * y).collect();
     let each = crate::verify_cli::blend_each(shape, &[&record], &[1.0], env, episodes, seed)?;
-    let objectives = mean_of(&each, m);
+    let objectives = crate::verify_cli::mean(&each, m);
     let sd = sd_of(&each, &objectives);
     let between = m != 2 || {
         let (lo, hi) = (a.row.objectives[0].min(b.row.objectives[0]), a.row.objectives[0].max(b.row.objectives[0]));
@@ -149,7 +149,6 @@ fn midpoint(
     let clash = nodes.iter().flatten().any(|n| {
         metrics::dominates(&n.row.objectives, &objectives) || metrics::dominates(&objectives, &n.row.objectives)
     });
-    let (a, b) = (&nodes[f][u], &nodes[f][v]);
     println!(
         "    midpoint of {} and {}: {}{}",
         fmt_vertex(&a.row.blend_of),
@@ -183,11 +182,6 @@ fn midpoint(
     };
     nodes[f].push(node);
     Ok(Some(nodes[f].len() - 1))
-}
-
-fn mean_of(each: &[Vec<f64>], m: usize) -> Vec<f64> {
-    let k = each.len().max(1) as f64;
-    (0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / k).collect()
 }
 
 /// Sample standard deviation per objective (0 for fewer than two episodes).
@@ -277,7 +271,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
             let weight = Weight::new(&archived.weight.iter().map(|&w| w as f32).collect::<Vec<_>>())
                 .with_context(|| format!("weight of policy {id}"))?;
             let each = mopg::evaluate_each(&policy, &maker, args.episodes, seed)?;
-            let mean = mean_of(&each, m);
+            let mean = crate::verify_cli::mean(&each, m);
             let sd = sd_of(&each, &mean);
             println!(
                 "  family {f} policy {id}: {} (archived {})",
@@ -348,7 +342,6 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     let Some(first) = nodes.iter().flatten().next() else {
         return Err(usage("every anchor of the analysis was dropped; nothing to export"));
     };
-    let shape_of = first.policy;
 
     // The promise between the anchors, measured: blends of each simplex's anchors (the runtime's
     // MLP) at its centre and halfway to each vertex, over the same episodes. Parameters need not
@@ -362,8 +355,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     let mut checked = Vec::new();
     let mut kept_simplices: Vec<Vec<Vec<usize>>> = vec![Vec::new(); nodes.len()];
     let mut env_for_blends = maker()?;
-    let shape = shape_of.shape(true);
-    let mut blends = 0usize;
+    let shape = first.policy.shape(true);
     for f in 0..nodes.len() {
         let mut midpoints: std::collections::BTreeMap<(usize, usize), Option<usize>> = Default::default();
         let mut todo: Vec<(Vec<usize>, usize)> = analysed[f].iter().rev().map(|s| (s.clone(), 0)).collect();
@@ -387,7 +379,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
                     args.episodes,
                     seed,
                 )?;
-                let achieved = mean_of(&each, m);
+                let achieved = crate::verify_cli::mean(&each, m);
                 let predicted: Vec<f64> = (0..m)
                     .map(|j| simplex.iter().zip(&lambda).map(|(&v, l)| l * nodes[f][v].row.objectives[j]).sum())
                     .collect();
@@ -410,9 +402,6 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
                         None => {
                             let mid =
                                 midpoint(&mut nodes, f, key, m, &shape, env_for_blends.as_mut(), args.episodes, seed)?;
-                            if mid.is_some() {
-                                blends += 1;
-                            }
                             midpoints.insert(key, mid);
                             mid
                         }
@@ -454,10 +443,9 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     let mut kept_rows = Vec::new();
     let mut order: Vec<Vec<usize>> = Vec::new();
     for (f, family) in nodes.iter().enumerate() {
-        let used: Vec<bool> = (0..family.len())
-            .map(|i| family[i].row.policy.is_some() || kept_simplices[f].iter().any(|s| s.contains(&i)))
+        let mut keep: Vec<usize> = (0..family.len())
+            .filter(|&i| family[i].row.policy.is_some() || kept_simplices[f].iter().any(|s| s.contains(&i)))
             .collect();
-        let mut keep: Vec<usize> = (0..family.len()).filter(|&i| used[i]).collect();
         if m == 2 {
             keep.sort_by(|&a, &b| family[a].row.objectives[0].total_cmp(&family[b].row.objectives[0]));
         }
@@ -505,7 +493,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         dropped,
         simplex_tolerance: args.simplex_tolerance,
         refine_depth: args.refine_depth,
-        blends_measured: blends,
+        blends_measured: nodes.iter().flatten().filter(|n| n.row.policy.is_none()).count(),
         simplices: checked,
     };
     let side = sidecar_path(args.out);

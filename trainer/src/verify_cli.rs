@@ -99,8 +99,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut env = maker()?;
     let m = file.num_objectives();
     let run = |records: &[&[f32]], coords: &[f32], env: &mut Box<dyn MoEnv>| -> Result<Vec<f64>> {
-        let each = blend_each(&file.shape(), records, coords, env.as_mut(), args.episodes, args.seed)?;
-        Ok((0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / each.len().max(1) as f64).collect())
+        Ok(mean(&blend_each(&file.shape(), records, coords, env.as_mut(), args.episodes, args.seed)?, m))
     };
     let k = args.episodes;
     println!(
@@ -220,8 +219,13 @@ type Act<'a> = dyn FnMut(&[f32], &mut [f32]) -> Result<()> + 'a;
 /// Mean returns of `k` episodes of `act` in `env`, episode `e` reset with `mopg::eval_seed(seed, e)`.
 fn episodes(env: &mut dyn MoEnv, act: &mut Act<'_>, k: usize, seed: u64) -> Result<Vec<f64>> {
     let each = episodes_each(env, act, k, seed)?;
-    let m = env.spec().num_objectives;
-    Ok((0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / k.max(1) as f64).collect())
+    Ok(mean(&each, env.spec().num_objectives))
+}
+
+/// The mean over episodes of each of `m` objectives (zeros for no episodes).
+pub(crate) fn mean(each: &[Vec<f64>], m: usize) -> Vec<f64> {
+    let k = each.len().max(1) as f64;
+    (0..m).map(|j| each.iter().map(|e| e[j]).sum::<f64>() / k).collect()
 }
 
 /// The returns of each of `k` episodes of `act` in `env`, episode `e` reset with `mopg::eval_seed(seed, e)`.

@@ -343,6 +343,41 @@ pub struct GenerationMetrics {
     pub population: usize,
 }
 
+/// One task of a generation as it was chosen and as it ended (a line of `tasks.jsonl`): what
+/// Algorithm 3 predicted for it beside what it reached, so that the prediction model and the
+/// selection can be judged on real runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskRecord {
+    /// The generation (0: the warm-up).
+    pub generation: u64,
+    /// Its index in the generation.
+    pub task: usize,
+    /// The policy it continued (`None`: a fresh warm-up policy).
+    pub parent: Option<u64>,
+    /// Its lineage ([`Member::lineage`]).
+    pub lineage: Option<usize>,
+    /// The weight it optimised.
+    pub weight: Vec<f64>,
+    /// F of the policy it started from (as measured at its start; `None` when it was dropped
+    /// before).
+    pub before: Option<Vec<f64>>,
+    /// PGMORL: the F(π′) Algorithm 3 expected when it chose the task; `None` for the other
+    /// algorithms and the warm-up.
+    pub predicted: Option<Vec<f64>>,
+    /// Whether `predicted` came from a fitted model; `false` where the member had too little
+    /// history near it and was predicted to stay where it is.
+    pub model_fitted: bool,
+    /// PGMORL: what the pick added to `HV − α·S` of Algorithm 3's virtual archive when it was
+    /// made (0: a tie among candidates that change nothing, broken by `tie_break`).
+    pub gain: Option<f64>,
+    /// F of its last policy; `None` when it was dropped.
+    pub achieved: Option<Vec<f64>>,
+    /// How many of its policies are in EP right after its generation.
+    pub archived: usize,
+    /// Why it was dropped, if it was.
+    pub dropped: Option<String>,
+}
+
 /// Everything a run needs to go on: written atomically as `checkpoint.json` after every generation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunState {
@@ -379,6 +414,10 @@ pub struct RunState {
     pub history: History,
     /// One entry per completed generation.
     pub metrics: Vec<GenerationMetrics>,
+    /// Every task of the completed generations, in order (empty in runs made before it was
+    /// recorded).
+    #[serde(default)]
+    pub tasks: Vec<TaskRecord>,
     /// Warnings so far (dropped tasks, early ends of the selection).
     pub warnings: Vec<String>,
     /// Whether the run has ended (budget spent or no task left to run).
@@ -386,6 +425,10 @@ pub struct RunState {
 }
 
 const STATE_FORMAT: &str = "pgmorl-run-1";
+
+/// The settings of [`TrainConfig`] the warm-up does not use, which a run forked from a warm-up
+/// ([`Trainer::from_warmup`]) may change.
+pub const FORK_SETTINGS: [&str; 3] = ["sparsity_weight", "tie_break", "weight_candidates"];
 
 // Sub-streams of the user's seed.
 const STREAM_INIT: u64 = 11;
@@ -479,13 +522,25 @@ struct Pending {
     offspring: bool,
 }
 
-/// A chosen task: the population member (or lineage) to continue and the weight.
-type Choice = (Member, Vec<f64>);
+/// What Algorithm 3 expected of a task it chose.
+#[derive(Debug, Clone)]
+struct Prediction {
+    objectives: Vec<f64>,
+    /// Whether a model was fitted (else: predicted to stay where it is).
+    model_fitted: bool,
+    /// The increase of `HV − α·S` of the virtual archive when it was picked.
+    gain: f64,
+}
+
+/// A chosen task: the population member (or lineage) to continue, the weight, and (PGMORL) the
+/// prediction it was chosen for.
+type Choice = (Member, Vec<f64>, Option<Prediction>);
 
 /// A task of a generation with where it came from.
 struct Planned {
     spec: TaskSpec,
     origin: Origin,
+    prediction: Option<Prediction>,
 }
 
 /// Where a task's policy comes from.
@@ -495,6 +550,8 @@ struct Origin {
     node: Option<usize>,
     /// Its lineage ([`Member::lineage`]).
     lineage: Option<usize>,
+    /// The policy it continues (`None`: a fresh warm-up policy).
+    parent: Option<u64>,
 }
 
 impl<'a> Trainer<'a> {
@@ -539,6 +596,7 @@ impl<'a> Trainer<'a> {
             lineages: Vec::new(),
             history: History::new(),
             metrics: Vec::new(),
+            tasks: Vec::new(),
             warnings: Vec::new(),
             finished: false,
         };
@@ -577,10 +635,15 @@ impl<'a> Trainer<'a> {
     /// `algo` and the source's seed and settings, for the cost of one warm-up per seed (paired
     /// comparisons of algorithms). `source` must stand right after its warm-up (a run paused
     /// with `max_generations: Some(1)`).
+    ///
+    /// `selection`, a TOML document like `--config`'s, may change the settings the warm-up did not
+    /// use ([`FORK_SETTINGS`]: α, the tie rule, K), for paired comparisons of selection rules; any
+    /// other field that differs from the source's is an error.
     pub fn from_warmup(
         source: &Path,
         dir: &Path,
         algo: Algo,
+        selection: Option<&str>,
         make_env: &'a EnvMaker<'a>,
     ) -> Result<Self, TrainerError> {
         let src = RunDir::open(source)?;
@@ -600,6 +663,28 @@ impl<'a> Trainer<'a> {
         }
         if state.lineages.len() != state.config.warmup_weights(spec.num_objectives).len() {
             return Err(src.bad("its warm-up recorded no lineages (made by an older pgmorl)".into()));
+        }
+        if let Some(text) = selection {
+            let changed = state.config.with_toml(text)?;
+            let table = |c: &TrainConfig| {
+                toml::Table::try_from(c).map_err(|e| TrainerError::ConfigFile { reason: e.to_string() })
+            };
+            let (before, after) = (table(&state.config)?, table(&changed)?);
+            let fixed: Vec<&str> = after
+                .iter()
+                .filter(|(k, v)| !FORK_SETTINGS.contains(&k.as_str()) && before.get(*k) != Some(*v))
+                .map(|(k, _)| k.as_str())
+                .collect();
+            if !fixed.is_empty() {
+                return Err(TrainerError::ConfigFile {
+                    reason: format!(
+                        "{} shaped the warm-up this run is forked from; a fork may change only {}",
+                        fixed.join(", "),
+                        FORK_SETTINGS.join(", ")
+                    ),
+                });
+            }
+            state.config = changed;
         }
         state.config.validate(spec.num_objectives, algo)?;
         state.algo = algo;
@@ -698,14 +783,20 @@ impl<'a> Trainer<'a> {
                 stop: control.stop,
                 on_iteration: control.on_iteration,
             };
-            let (specs, origins): (Vec<TaskSpec>, Vec<Origin>) =
-                planned.into_iter().map(|p| (p.spec, p.origin)).unzip();
+            let mut predictions = Vec::with_capacity(planned.len());
+            let (specs, origins): (Vec<TaskSpec>, Vec<Origin>) = planned
+                .into_iter()
+                .map(|p| {
+                    predictions.push(p.prediction);
+                    (p.spec, p.origin)
+                })
+                .unzip();
             let weights: Vec<Vec<f64>> = specs.iter().map(|s| to_f64(s.weight.as_slice())).collect();
             let outcomes = executor.execute(specs, &ctx)?;
             if outcomes.iter().any(|o| o.end == TaskEnd::Interrupted) {
                 return Ok(RunEnd::Interrupted);
             }
-            self.absorb(outcomes, &origins, &weights, iterations, fallbacks, t0, control)?;
+            self.absorb(outcomes, &origins, predictions, &weights, iterations, fallbacks, t0, control)?;
             if let Some(last) = self.state.metrics.last() {
                 (control.on_event)(Event::Generation(last));
             }
@@ -725,8 +816,8 @@ impl<'a> Trainer<'a> {
             let mut planned = Vec::new();
             for (i, w) in c.warmup_weights(m).into_iter().enumerate() {
                 let policy = c.mopg.new_policy(&self.spec, mix(s.seed, STREAM_INIT, i as u64))?;
-                let origin = Origin { node: None, lineage: Some(i) };
-                planned.push(self.planned(i, policy, &w, c.warmup_iterations, task_seed(i), origin)?);
+                let origin = Origin { node: None, lineage: Some(i), parent: None };
+                planned.push(self.planned(i, policy, &w, c.warmup_iterations, task_seed(i), origin, None)?);
             }
             return Ok((planned, 0));
         }
@@ -763,7 +854,7 @@ impl<'a> Trainer<'a> {
                             Some(b) if value(p) <= value(b) => Some(b),
                             _ => Some(p),
                         })?;
-                        Some((best.clone(), w))
+                        Some((best.clone(), w, None))
                     })
                     .collect();
                 (picks, 0)
@@ -778,7 +869,7 @@ impl<'a> Trainer<'a> {
                             let p = s.population[rng.below(s.population.len())].clone();
                             let w: Vec<f64> = (0..m).map(|_| rng.uniform()).collect();
                             let sum: f64 = w.iter().sum::<f64>().max(1e-12);
-                            (p, w.into_iter().map(|v| v / sum).collect())
+                            (p, w.into_iter().map(|v| v / sum).collect(), None)
                         })
                         .collect()
                 };
@@ -791,18 +882,19 @@ impl<'a> Trainer<'a> {
             return Ok((Vec::new(), fallbacks));
         }
         let mut planned = Vec::with_capacity(choices.len());
-        for (i, (member, w)) in choices.into_iter().enumerate() {
+        for (i, (member, w, prediction)) in choices.into_iter().enumerate() {
             let policy = self
                 .policies
                 .get(&member.policy)
                 .cloned()
                 .ok_or_else(|| self.dir.bad(format!("policy {} of the population is not loaded", member.policy)))?;
-            let origin = Origin { node: member.node, lineage: member.lineage };
-            planned.push(self.planned(i, policy, &w, iterations, task_seed(i), origin)?);
+            let origin = Origin { node: member.node, lineage: member.lineage, parent: Some(member.policy) };
+            planned.push(self.planned(i, policy, &w, iterations, task_seed(i), origin, prediction)?);
         }
         Ok((planned, fallbacks))
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn planned(
         &self,
         index: usize,
@@ -811,6 +903,7 @@ impl<'a> Trainer<'a> {
         iterations: usize,
         seed: u64,
         origin: Origin,
+        prediction: Option<Prediction>,
     ) -> Result<Planned, TrainerError> {
         let w: Vec<f32> = weight.iter().map(|&v| v as f32).collect();
         Ok(Planned {
@@ -824,6 +917,7 @@ impl<'a> Trainer<'a> {
                 schedule_start: self.state.iterations,
             },
             origin,
+            prediction,
         })
     }
 
@@ -835,6 +929,7 @@ impl<'a> Trainer<'a> {
         let m = self.spec.num_objectives;
         let records = s.history.records();
         let mut candidates = Vec::new();
+        let mut fitted = Vec::new();
         let mut fallbacks = 0;
         for (k, member) in s.population.iter().enumerate() {
             let Some(node) = member.node.and_then(|id| s.history.node(id)) else { continue };
@@ -849,11 +944,12 @@ impl<'a> Trainer<'a> {
             for w in weights {
                 let predicted = predictor.as_ref().map_or_else(|| member.objectives.clone(), |p| p.predict(&w));
                 candidates.push(Candidate { policy: k, weight: w, predicted });
+                fitted.push(predictor.is_some());
             }
         }
         let archive: Vec<Vec<f64>> = s.archive.iter().map(|m| m.objectives.clone()).collect();
         let picks =
-            select::greedy_with(c.num_tasks, &candidates, &archive, &c.reference(m), c.sparsity_weight, c.tie_break)?;
+            select::greedy_gains(c.num_tasks, &candidates, &archive, &c.reference(m), c.sparsity_weight, c.tie_break)?;
         if picks.len() < c.num_tasks {
             let msg = format!(
                 "generation {}: only {} candidate tasks for {} tasks (too few candidates)",
@@ -866,7 +962,11 @@ impl<'a> Trainer<'a> {
         Ok((
             picks
                 .into_iter()
-                .map(|i| (s.population[candidates[i].policy].clone(), candidates[i].weight.clone()))
+                .map(|(i, gain)| {
+                    let c = &candidates[i];
+                    let prediction = Prediction { objectives: c.predicted.clone(), model_fitted: fitted[i], gain };
+                    (s.population[c.policy].clone(), c.weight.clone(), Some(prediction))
+                })
                 .collect(),
             fallbacks,
         ))
@@ -879,6 +979,7 @@ impl<'a> Trainer<'a> {
         &mut self,
         outcomes: Vec<TaskOutcome>,
         origins: &[Origin],
+        predictions: Vec<Option<Prediction>>,
         weights: &[Vec<f64>],
         iterations: usize,
         fallbacks: usize,
@@ -889,10 +990,34 @@ impl<'a> Trainer<'a> {
         let mut pending: Vec<Pending> = Vec::new();
         let mut last_of_task: Vec<Option<usize>> = vec![None; outcomes.len()];
         let mut dropped = 0;
+        let mut records: Vec<TaskRecord> = origins
+            .iter()
+            .zip(predictions)
+            .enumerate()
+            .map(|(i, (origin, prediction))| TaskRecord {
+                generation: g,
+                task: i,
+                parent: origin.parent,
+                lineage: origin.lineage,
+                weight: weights[i].clone(),
+                before: None,
+                model_fitted: prediction.as_ref().is_some_and(|p| p.model_fitted),
+                gain: prediction.as_ref().map(|p| p.gain),
+                predicted: prediction.map(|p| p.objectives),
+                achieved: None,
+                archived: 0,
+                dropped: None,
+            })
+            .collect();
         for o in outcomes {
             self.state.train_steps += o.train_steps;
             self.state.eval_steps += o.eval_steps;
+            let record = &mut records[o.index];
+            record.before = (!o.before.is_empty()).then(|| o.before.clone());
+            record.achieved = o.snapshots.last().map(|s| s.objectives.clone());
             if let TaskEnd::Dropped(why) = &o.end {
+                record.dropped = Some(why.clone());
+                record.achieved = None;
                 dropped += 1;
                 let msg = format!("generation {g}: task {} dropped: {why}", o.index);
                 (control.on_event)(Event::Warning(&msg));
@@ -972,6 +1097,11 @@ impl<'a> Trainer<'a> {
             weight: p.weight.clone(),
             generation: g,
         };
+        for (_, item) in ep.entries() {
+            if let Item::New(k) = *item {
+                records[pending[k].task].archived += 1;
+            }
+        }
         let mut archive = Vec::with_capacity(ep.len());
         for (_, item) in ep.entries() {
             archive.push(match *item {
@@ -1047,6 +1177,7 @@ impl<'a> Trainer<'a> {
             population: self.state.population.len(),
         };
         self.state.metrics.push(metrics);
+        self.state.tasks.extend(records);
         if self.state.train_steps >= self.state.config.budget {
             self.state.finished = true;
         }
@@ -1077,7 +1208,7 @@ pub fn eval_seed(seed: u64) -> u64 {
 
 /// RA and PFA: each existing lineage with its grid weight (after the warm-up's weight order).
 fn lineage_choices(lineages: &[Option<Member>], weights: Vec<Vec<f64>>) -> Vec<Choice> {
-    lineages.iter().zip(weights).filter_map(|(l, w)| Some((l.clone()?, w))).collect()
+    lineages.iter().zip(weights).filter_map(|(l, w)| Some((l.clone()?, w, None))).collect()
 }
 
 fn to_f64(w: &[f32]) -> Vec<f64> {

@@ -8,6 +8,8 @@
 //!   population.csv     the population, same columns
 //!   metrics.csv        one line per generation: steps, seconds, HV, sparsity, sizes
 //!   history.jsonl      the RL history R, one node per line (id, parent, weight, objectives, …)
+//!   tasks.jsonl        every task, one per line: parent, weight, F before, PGMORL's prediction,
+//!                      F reached, how many of its policies EP holds (evolution::TaskRecord)
 //!   policies/ID/       every policy of EP, the population and the lineages:
 //!                      policy.safetensors, policy.json (Policy::save) and report.json
 //! ```
@@ -133,8 +135,8 @@ impl RunDir {
         Ok(())
     }
 
-    /// Writes the human-readable outputs: the archive and population (CSV), the metrics (CSV) and
-    /// the history (JSON lines).
+    /// Writes the human-readable outputs: the archive and population (CSV), the metrics (CSV), the
+    /// history and the tasks (JSON lines).
     pub fn write_outputs(&self, state: &RunState, objective_names: &[&str]) -> Result<(), TrainerError> {
         let members = |list: &[Member]| {
             let mut out = String::from("policy,generation");
@@ -183,6 +185,13 @@ impl RunDir {
             history.push_str(&line);
             history.push('\n');
         }
-        write_atomically(&self.root.join("history.jsonl"), history.as_bytes())
+        write_atomically(&self.root.join("history.jsonl"), history.as_bytes())?;
+        let mut tasks = String::new();
+        for task in &state.tasks {
+            let line = serde_json::to_string(task).map_err(|e| self.bad(format!("tasks.jsonl: {e}")))?;
+            tasks.push_str(&line);
+            tasks.push('\n');
+        }
+        write_atomically(&self.root.join("tasks.jsonl"), tasks.as_bytes())
     }
 }

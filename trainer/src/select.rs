@@ -207,6 +207,29 @@ pub fn greedy_with(
     sparsity_weight: f64,
     tie_break: TieBreak,
 ) -> Result<Vec<usize>, MetricsError> {
+    Ok(greedy_gains(n, candidates, archive, reference, sparsity_weight, tie_break)?.into_iter().map(|p| p.0).collect())
+}
+
+/// [`greedy_with`] with what each pick was worth when it was made: the increase of `HV − α·S` of
+/// the virtual archive (0 for a pick that only broke a tie among candidates that change nothing).
+///
+/// ```
+/// use pgmorl_trainer::select::{greedy_gains, Candidate, TieBreak};
+/// let archive = vec![vec![10.0, 1.0]];
+/// let c = |p: f64, q: f64| Candidate { policy: 0, weight: vec![0.5, 0.5], predicted: vec![p, q] };
+/// // The second prediction adds a 1 × 9 box; after it, the first (dominated) adds nothing.
+/// let picks = greedy_gains(2, &[c(5.0, 1.0), c(1.0, 10.0)], &archive, &[0.0, 0.0], 0.0, TieBreak::First)?;
+/// assert_eq!(picks, vec![(1, 9.0), (0, 0.0)]);
+/// # Ok::<(), pgmorl_trainer::metrics::MetricsError>(())
+/// ```
+pub fn greedy_gains(
+    n: usize,
+    candidates: &[Candidate],
+    archive: &[Vec<f64>],
+    reference: &[f64],
+    sparsity_weight: f64,
+    tie_break: TieBreak,
+) -> Result<Vec<(usize, f64)>, MetricsError> {
     check_reference(reference)?;
     let m = reference.len();
     for (i, p) in archive.iter().enumerate() {
@@ -251,7 +274,7 @@ pub fn greedy_with(
             }
         }
         open[i] = false;
-        picks.push(i);
+        picks.push((i, best_q - base.quality));
         let p = &candidates[i].predicted;
         if admissible(p, reference) && !front.chunks_exact(m).any(|q| metrics::dominates(q, p)) {
             front = front.chunks_exact(m).filter(|q| !metrics::dominates(p, q)).flatten().copied().collect();
@@ -480,11 +503,12 @@ mod tests {
         archive: &[Vec<f64>],
         reference: &[f64],
         sparsity_weight: f64,
-    ) -> Result<Vec<usize>, MetricsError> {
+    ) -> Result<Vec<(usize, f64)>, MetricsError> {
         let mut virtual_archive: Vec<Vec<f64>> = archive.to_vec();
         let mut taken = vec![false; candidates.len()];
         let mut picks = Vec::new();
         for _ in 0..n {
+            let before = quality(&virtual_archive, reference, sparsity_weight)?;
             let mut best: Option<(usize, f64)> = None;
             for (i, c) in candidates.iter().enumerate() {
                 if taken[i] || !c.predicted.iter().all(|v| v.is_finite()) {
@@ -497,9 +521,9 @@ mod tests {
                     best = Some((i, q));
                 }
             }
-            let Some((i, _)) = best else { break };
+            let Some((i, q)) = best else { break };
             taken[i] = true;
-            picks.push(i);
+            picks.push((i, q - before));
             virtual_archive.push(candidates[i].predicted.clone());
             let keep = nondominated(&virtual_archive);
             virtual_archive = keep.into_iter().map(|k| virtual_archive[k].clone()).collect();
@@ -611,7 +635,15 @@ mod tests {
             let picks = 1 + s.below(candidates.len() + 1);
             let fast = greedy(picks, &candidates, &archive, &reference, weight)?;
             let slow = greedy_reference(picks, &candidates, &archive, &reference, weight)?;
-            assert_eq!(fast, slow, "case {case}: m {m}, α {weight}");
+            assert_eq!(fast, slow.iter().map(|p| p.0).collect::<Vec<_>>(), "case {case}: m {m}, α {weight}");
+            // Each pick's gain is what it added to the quality of the virtual archive.
+            let gains = greedy_gains(picks, &candidates, &archive, &reference, weight, TieBreak::First)?;
+            for ((i, g), (j, h)) in gains.iter().zip(&slow) {
+                let scale = archive.iter().chain(candidates.iter().map(|c| &c.predicted)).flatten();
+                let scale = scale.filter(|v| v.is_finite()).fold(1.0f64, |a, v| a.max(v.abs()));
+                let tolerance = 1e-9 * scale.powi(m as i32) * weight.max(1.0);
+                assert!(i == j && (g - h).abs() <= tolerance, "case {case}: gain {g} against {h}");
+            }
         }
         Ok(())
     }
@@ -630,7 +662,14 @@ mod tests {
             .collect();
         for weight in [0.0, 1.0, 1e6] {
             let fast = greedy(15, &candidates, &archive, &[0.0; 3], weight)?;
-            assert_eq!(fast, greedy_reference(15, &candidates, &archive, &[0.0; 3], weight)?, "α {weight}");
+            assert_eq!(
+                fast,
+                greedy_reference(15, &candidates, &archive, &[0.0; 3], weight)?
+                    .into_iter()
+                    .map(|p| p.0)
+                    .collect::<Vec<_>>(),
+                "α {weight}"
+            );
         }
         Ok(())
     }

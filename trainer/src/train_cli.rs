@@ -32,7 +32,9 @@ pub struct Args {
     /// Training env steps of all tasks together (default: the reference code's real count).
     #[arg(long)]
     pub budget: Option<String>,
-    /// TOML file overriding any of the loop's settings (`[mopg]` for the PPO ones).
+    /// TOML file overriding any of the loop's settings (`[mopg]` for the PPO ones). With
+    /// --from-warmup, only what the warm-up did not use: sparsity_weight, tie_break,
+    /// weight_candidates.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Continue the run in this directory from its last checkpoint.
@@ -40,8 +42,9 @@ pub struct Args {
     pub resume: Option<PathBuf>,
     /// Start --out from the warm-up of this run (paused with --max-generations 1) and go on
     /// with --algo: the run --algo would make with that run's seed and settings, without
-    /// repeating the warm-up (paired comparisons of algorithms).
-    #[arg(long, conflicts_with_all = ["env", "budget", "config", "seed", "resume"], requires = "out")]
+    /// repeating the warm-up (paired comparisons of algorithms, or with --config of selection
+    /// settings).
+    #[arg(long, conflicts_with_all = ["env", "budget", "seed", "resume"], requires = "out")]
     pub from_warmup: Option<PathBuf>,
     /// Worker threads for the tasks (0: one per core), with --executor threads.
     #[arg(long, default_value_t = 0)]
@@ -128,7 +131,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
         (None, Some(source)) => {
             let algo: Algo = args.algo.parse().map_err(|e: String| usage(format!("--algo: {e}")))?;
             let out = args.out.clone().ok_or_else(|| usage("--out is required"))?;
-            Trainer::from_warmup(source, &out, algo, &maker).map_err(|e| match e {
+            let selection = match &args.config {
+                Some(path) => Some(
+                    std::fs::read_to_string(path).map_err(|e| usage(format!("--config {}: {e}", path.display())))?,
+                ),
+                None => None,
+            };
+            Trainer::from_warmup(source, &out, algo, selection.as_deref(), &maker).map_err(|e| match e {
                 pgmorl_trainer::TrainerError::Io { .. } => {
                     anyhow::Error::new(e).context(format!("--out {}", out.display()))
                 }

@@ -52,6 +52,25 @@ fn train_on_hopper_then_resume_and_export() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("paused"), "{}", text(&o));
     assert!(text(&o).contains("--num-env-steps"), "the budget in the reference code's terms: {}", text(&o));
+    // A fork may change selection settings only: a budget is refused with one line.
+    let selection = dir.join("selection.toml");
+    std::fs::write(&selection, "tie_break = \"nearest\"\nbudget = 5\n").unwrap();
+    let refused = dir.join("refused");
+    let o = pgmorl(&[
+        "train",
+        "--from-warmup",
+        run_s,
+        "--algo",
+        "pgmorl",
+        "--out",
+        refused.to_str().unwrap(),
+        "--config",
+        selection.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(err.trim().lines().count() == 1 && err.contains("budget shaped the warm-up"), "{err}");
+    assert!(!refused.exists());
     // MOEA/D from the same warm-up: the warm-up's metrics line is shared, the budget kept.
     let fork = dir.join("fork");
     let fork_s = fork.to_str().unwrap();

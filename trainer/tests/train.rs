@@ -136,21 +136,42 @@ fn a_run_forked_from_the_warmup_is_the_run_from_scratch() {
     for (algo, name) in [(Algo::Ra, "ra"), (Algo::Pgmorl, "pgmorl"), (Algo::Pfa, "pfa")] {
         let (a, b) = (scratch(&format!("fork-whole-{name}")), scratch(&format!("fork-{name}")));
         let whole = train(&a, algo, 11, config.clone());
-        let mut t = Trainer::from_warmup(&src, &b, algo, maker).unwrap();
+        let mut t = Trainer::from_warmup(&src, &b, algo, None, maker).unwrap();
         assert_eq!((t.state().generation, t.state().algo), (1, algo));
         assert_eq!(drive(&mut t, &Threads::new(1), None).0, RunEnd::Finished);
         assert_eq!(comparable(t.state()), comparable(&whole), "{name}");
         assert_eq!(policy_bytes(&b, t.state()), policy_bytes(&a, &whole), "{name}");
         // A run past its warm-up is no source; the output must be a new directory.
-        let Err(err) = Trainer::from_warmup(&a, &scratch("fork-late"), algo, maker) else {
+        let Err(err) = Trainer::from_warmup(&a, &scratch("fork-late"), algo, None, maker) else {
             panic!("{name}: forked a finished run")
         };
         let err = err.to_string();
         assert!(err.contains("right after the warm-up"), "{err}");
-        assert!(Trainer::from_warmup(&src, &b, algo, maker).is_err());
+        assert!(Trainer::from_warmup(&src, &b, algo, None, maker).is_err());
         let _ = std::fs::remove_dir_all(&a);
         let _ = std::fs::remove_dir_all(&b);
     }
+    // Selection settings may change on a fork: it is the run made with them from scratch.
+    let selection = "tie_break = \"nearest\"\nsparsity_weight = 0.5\nweight_candidates = 5\n";
+    let (a, b) = (scratch("fork-whole-selection"), scratch("fork-selection"));
+    let whole = train(&a, Algo::Pgmorl, 11, config.with_toml(selection).unwrap());
+    let mut t = Trainer::from_warmup(&src, &b, Algo::Pgmorl, Some(selection), maker).unwrap();
+    assert_eq!(t.state().config.tie_break, pgmorl_trainer::select::TieBreak::Nearest);
+    assert_eq!(drive(&mut t, &Threads::new(2), None).0, RunEnd::Finished);
+    assert_eq!(comparable(t.state()), comparable(&whole));
+    assert_eq!(policy_bytes(&b, t.state()), policy_bytes(&a, &whole));
+    // What shaped the warm-up may not: the error names it, and no directory is made.
+    for (toml, field) in [("budget = 5000", "budget"), ("[mopg]\nlr = 0.01", "mopg")] {
+        let c = scratch("fork-refused");
+        let Err(err) = Trainer::from_warmup(&src, &c, Algo::Pgmorl, Some(toml), maker) else {
+            panic!("{toml}: forked with a changed warm-up setting")
+        };
+        let err = err.to_string();
+        assert!(err.contains(field) && err.contains("tie_break"), "{err}");
+        assert!(!c.exists());
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
     // The source is left as it was.
     assert_eq!(Trainer::resume(&src, maker).unwrap().state().generation, 1);
     let _ = std::fs::remove_dir_all(&src);
@@ -195,6 +216,9 @@ fn a_diverging_task_is_dropped_and_never_reaches_the_archive() {
     assert!(warnings.iter().all(|w| w.contains("task 1 dropped") && w.contains("not finite")), "{warnings:?}");
     assert_eq!(s.warnings, warnings);
     assert!(s.metrics[1..].iter().all(|m| m.dropped == 1));
+    let dropped: Vec<_> = s.tasks.iter().filter(|r| r.dropped.is_some()).collect();
+    assert_eq!(dropped.len(), generations);
+    assert!(dropped.iter().all(|r| r.task == 1 && r.achieved.is_none() && r.archived == 0), "{dropped:?}");
     // Its steps were spent and are counted: the poisoned task's first rollout (200 steps), the
     // other three tasks' whole tasks.
     assert!(s.train_steps <= s.config.budget);
@@ -205,6 +229,54 @@ fn a_diverging_task_is_dropped_and_never_reaches_the_archive() {
         assert!(p.flat_params().unwrap().iter().all(|v| v.is_finite()));
         assert!(p.meta().ret_rms.var.iter().all(|v| v.is_finite()), "a poisoned policy reached the archive");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn every_task_is_recorded_with_its_prediction_and_what_it_reached() {
+    let dir = scratch("tasks");
+    let maker: &EnvMaker = &PointMass::boxed;
+    let config = TrainConfig::for_env("point-mass");
+    let mut t = Trainer::create(&dir, "point-mass", Algo::Pgmorl, 13, config, maker).unwrap();
+    let mut generation = 0;
+    loop {
+        let previous = t.state().clone();
+        let end = drive(&mut t, &Threads::new(2), Some(generation + 1)).0;
+        let s = t.state();
+        let new = &s.tasks[previous.tasks.len()..];
+        assert_eq!(new.len(), s.metrics[generation as usize].tasks, "one record per task");
+        for (i, r) in new.iter().enumerate() {
+            assert_eq!((r.generation, r.task), (generation, i));
+            assert!(r.dropped.is_none() && r.achieved.is_some());
+            let achieved = r.achieved.as_ref().unwrap();
+            // What it reached is the objectives of its last offspring in the history.
+            assert!(s.history.nodes().iter().any(|n| n.generation == generation && &n.objectives == achieved), "{r:?}");
+            if generation == 0 {
+                assert!(r.parent.is_none() && r.predicted.is_none() && !r.model_fitted && r.gain.is_none());
+            } else {
+                // It continued a member of the population it was chosen from, for a prediction.
+                let parent = previous.population.iter().find(|m| Some(m.policy) == r.parent).expect("a member");
+                assert_eq!(r.before.as_ref(), Some(&parent.objectives));
+                assert_eq!(r.predicted.as_ref().map(Vec::len), Some(2));
+                assert!(r.gain.is_some_and(f64::is_finite), "{r:?}");
+                if !r.model_fitted {
+                    assert_eq!(r.predicted.as_ref(), Some(&parent.objectives), "no model: predicted to stay");
+                }
+            }
+        }
+        // Its count of archived policies is what EP holds of its generation.
+        let archived = s.archive.iter().filter(|m| m.generation == generation).count();
+        assert_eq!(new.iter().map(|r| r.archived).sum::<usize>(), archived);
+        generation += 1;
+        if end == RunEnd::Finished {
+            break;
+        }
+    }
+    assert!(t.state().tasks.iter().any(|r| r.model_fitted), "the model was fitted at least once");
+    let lines = std::fs::read_to_string(dir.join("tasks.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), t.state().tasks.len());
+    let last: evolution::TaskRecord = serde_json::from_str(lines.lines().last().unwrap()).unwrap();
+    assert_eq!(&last, t.state().tasks.last().unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

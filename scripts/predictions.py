@@ -9,7 +9,9 @@ predictions came from a fitted model, and per objective the mean predicted impro
 (predicted − before), the mean achieved improvement (achieved − before) and the mean error
 (achieved − predicted), all in units of that objective's spread over the run (the range of every
 `before` and `achieved` value and every history node), so the objectives of one run compare. `over` is the share of
-(task, objective) pairs whose achieved value fell short of the prediction. `archived` counts the
+(task, objective) pairs whose achieved value fell short of the prediction. `ties` counts the picks
+that added nothing to Algorithm 3's virtual archive (`gain` 0: every open candidate tied, and the
+tie rule chose). `archived` counts the
 tasks' policies in EP right after their generation. `far` is the mean distance of the parents
 below the front of every offspring measured before their generation (`history.jsonl`; in the
 same units, 0 on the front), and `r(far, err)` the correlation between a parent's distance and its tasks' mean error:
@@ -91,10 +93,10 @@ def report(run, tasks, nodes, per_task):
     print()
     head = "| gen | tasks | parents | fitted | " + " | ".join(
         f"pred Δ{j} | got Δ{j} | err {j}" for j in range(m)
-    ) + " | over | archived | far | r(far, err) |"
+    ) + " | over | ties | archived | far | r(far, err) |"
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
-    totals = {"tasks": 0, "over": 0, "pairs": 0, "archived": 0}
+    totals = {"tasks": 0, "over": 0, "pairs": 0, "archived": 0, "ties": 0, "gains": 0}
     for g in generations:
         now = [t for t in tasks if t["generation"] == g]
         seen = [n["objectives"] for n in nodes if n["generation"] < g]
@@ -114,33 +116,39 @@ def report(run, tasks, nodes, per_task):
             parents = {t["parent"] for t in now}
             fitted = sum(1 for t in now if t.get("model_fitted"))
             archived = sum(t.get("archived", 0) for t in now)
+            gains = [t["gain"] for t in now if t.get("gain") is not None]
+            ties = f"{sum(1 for x in gains if x == 0)}/{len(gains)}" if gains else "–"
             far = [shortfall(t["before"], front, scale) for t in rows]
             err_t = [mean([(t["achieved"][j] - t["predicted"][j]) / scale[j] for j in range(m)]) for t in rows]
             r = correlation(far, err_t)
             print(
                 f"| {g} | {len(now)} | {len(parents)} | {fitted} | " + " | ".join(cells)
-                + f" | {over}/{pairs} | {archived} | {mean(far):.3f} | {r:+.2f} |"
+                + f" | {over}/{pairs} | {ties} | {archived} | {mean(far):.3f} | {r:+.2f} |"
             )
             totals["tasks"] += len(now)
             totals["over"] += over
             totals["pairs"] += pairs
             totals["archived"] += archived
+            totals["ties"] += sum(1 for x in gains if x == 0)
+            totals["gains"] += len(gains)
     if totals["pairs"]:
         print()
         print(
             f"after the warm-up: {totals['tasks']} tasks, achieved below predicted in "
             f"{totals['over']} of {totals['pairs']} (task, objective) pairs, "
             f"{totals['archived']} policies archived"
+            + (f", {totals['ties']} of {totals['gains']} picks were ties" if totals["gains"] else "")
         )
     if per_task:
         print()
-        print("| gen | task | parent | weight | before | predicted | achieved | archived |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| gen | task | parent | weight | before | predicted | gain | achieved | archived |")
+        print("|---|---|---|---|---|---|---|---|---|")
         fmt = lambda v: "–" if v is None else "(" + ", ".join(f"{x:.4g}" for x in v) + ")"
         for t in tasks:
             print(
                 f"| {t['generation']} | {t['task']} | {t.get('parent')} | {fmt(t['weight'])} | "
-                f"{fmt(t.get('before'))} | {fmt(t.get('predicted'))} | {fmt(t.get('achieved'))} | "
+                f"{fmt(t.get('before'))} | {fmt(t.get('predicted'))} | "
+                f"{'–' if t.get('gain') is None else format(t['gain'], '.3g')} | {fmt(t.get('achieved'))} | "
                 f"{t.get('archived', 0)}{' dropped' if t.get('dropped') else ''} |"
             )
     print()

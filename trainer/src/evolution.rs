@@ -102,9 +102,10 @@ pub struct TrainConfig {
     pub reference_point: Vec<f64>,
     /// MOPG (PPO) settings of every task.
     pub mopg: MopgConfig,
-    /// How PGMORL's selection (Algorithm 3) breaks exact ties: `first` (the reference's: the
-    /// earliest candidate) or `nearest` (the prediction that falls least short of the archive's
-    /// front; a departure, EXPERIMENTS.md). Checkpoints without it are `first`.
+    /// How PGMORL's selection (Algorithm 3) breaks exact ties: `nearest` (every problem's default:
+    /// the prediction that falls least short of the archive's front; a departure from the
+    /// reference, measured in EXPERIMENTS.md) or `first` (the reference code's: the earliest
+    /// candidate). Checkpoints without the field were made with `first`, and keep it.
     #[serde(default)]
     pub tie_break: select::TieBreak,
 }
@@ -131,7 +132,10 @@ impl TrainConfig {
             budget: 0,
             reference_point: Vec::new(),
             mopg: MopgConfig::default(),
-            tie_break: select::TieBreak::First,
+            // Not the reference's `first`: when every prediction is dominated, `first` spends the
+            // generation's remaining tasks on the population's earliest members, wherever they
+            // stand (EXPERIMENTS.md, "Why PGMORL's selection concentrates").
+            tie_break: select::TieBreak::Nearest,
         };
         // `num-env-steps` of the reference scripts (per task).
         let per_task: u64 = match env {

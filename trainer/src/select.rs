@@ -16,15 +16,16 @@ use crate::population::simplex_grid;
 #[serde(rename_all = "lowercase")]
 pub enum TieBreak {
     /// The earliest candidate (population order, then weight order), as the reference code's
-    /// `argmax`/strict `>` does.
+    /// `argmax`/strict `>` does. The `Default` (what a run checkpointed before the field existed
+    /// used); `TrainConfig::for_env` chooses `Nearest`.
     #[default]
     First,
     /// The candidate whose prediction falls least short of the virtual archive's front: the
     /// smallest amount ε (per objective, scaled by the front's extent above the reference point)
     /// that would have to be added to every objective of the prediction so that no point of the
-    /// front dominates it; the earliest on equal ε. A departure from the paper (EXPERIMENTS.md):
-    /// when a dominant policy's own predictions fall just short of it, it is continued instead of
-    /// the first, far-behind member.
+    /// front dominates it; the earliest on equal ε. A departure from the reference code
+    /// (EXPERIMENTS.md): when a dominant policy's own predictions fall just short of it, it is
+    /// continued instead of the first, far-behind member.
     Nearest,
 }
 

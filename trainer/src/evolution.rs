@@ -1101,16 +1101,14 @@ impl<'a> Trainer<'a> {
             weight: p.weight.clone(),
             generation: g,
         };
-        for (_, item) in ep.entries() {
-            if let Item::New(k) = *item {
-                records[pending[k].task].archived += 1;
-            }
-        }
         let mut archive = Vec::with_capacity(ep.len());
         for (_, item) in ep.entries() {
             archive.push(match *item {
                 Item::Old(i) => self.state.archive[i].clone(),
-                Item::New(k) => member_of(id_of(k, &mut self.state), &pending[k]),
+                Item::New(k) => {
+                    records[pending[k].task].archived += 1;
+                    member_of(id_of(k, &mut self.state), &pending[k])
+                }
             });
         }
         let old = self.state.population.len();

@@ -179,19 +179,18 @@ impl RunDir {
             ));
         }
         write_atomically(&self.root.join("metrics.csv"), metrics.as_bytes())?;
-        let mut history = String::new();
-        for node in state.history.nodes() {
-            let line = serde_json::to_string(node).map_err(|e| self.bad(format!("history.jsonl: {e}")))?;
-            history.push_str(&line);
-            history.push('\n');
+        self.write_json_lines("history.jsonl", state.history.nodes())?;
+        self.write_json_lines("tasks.jsonl", &state.tasks)
+    }
+
+    /// Writes `items` as the file `name`, one JSON value per line.
+    fn write_json_lines<T: serde::Serialize>(&self, name: &str, items: &[T]) -> Result<(), TrainerError> {
+        let mut text = String::new();
+        for item in items {
+            let line = serde_json::to_string(item).map_err(|e| self.bad(format!("{name}: {e}")))?;
+            text.push_str(&line);
+            text.push('\n');
         }
-        write_atomically(&self.root.join("history.jsonl"), history.as_bytes())?;
-        let mut tasks = String::new();
-        for task in &state.tasks {
-            let line = serde_json::to_string(task).map_err(|e| self.bad(format!("tasks.jsonl: {e}")))?;
-            tasks.push_str(&line);
-            tasks.push('\n');
-        }
-        write_atomically(&self.root.join("tasks.jsonl"), tasks.as_bytes())
+        write_atomically(&self.root.join(name), text.as_bytes())
     }
 }

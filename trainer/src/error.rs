@@ -142,6 +142,14 @@ pub enum TrainerError {
         /// What became non-finite.
         what: &'static str,
     },
+    /// A PPO update of several tasks together (one stack) failed for every task in it.
+    #[error("PPO update of {tasks} tasks together: {reason}")]
+    StackedUpdate {
+        /// Tasks in the stack.
+        tasks: usize,
+        /// What failed.
+        reason: String,
+    },
 }
 
 impl From<pgmorl_runtime::Error> for TrainerError {

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
 use crate::normalise::{ReturnScaler, normalise_obs};
-use crate::policy::{OBS_CLIP, Scratch};
+use crate::policy::{OBS_CLIP, PolicyStack, Scratch};
 use crate::rng::mix;
 use crate::{ConfigError, EnvMaker, Policy, Rng, TrainerError, Weight};
 
@@ -317,59 +317,161 @@ pub fn iterate(
     make_env: &EnvMaker,
     after_iteration: &mut dyn FnMut(&IterationStats, &Policy) -> Result<bool, TrainerError>,
 ) -> Result<Vec<IterationStats>, TrainerError> {
+    let mut task = [GroupTask { policy, weight, iterations, seed, schedule_start }];
+    let mut results = iterate_group(&mut task, config, make_env, &mut |_, s, p| after_iteration(s, p))?;
+    results.pop().unwrap_or(Ok(Vec::new()))
+}
+
+/// One task of [`iterate_group`]: what [`iterate`] takes for one.
+pub struct GroupTask<'a> {
+    /// The policy to improve.
+    pub policy: &'a mut Policy,
+    /// Its weight ω.
+    pub weight: &'a Weight,
+    /// PPO iterations to run.
+    pub iterations: usize,
+    /// Seed of its random choices.
+    pub seed: u64,
+    /// Its learning-rate schedule index of the first iteration (see [`iterate`]).
+    pub schedule_start: Option<u64>,
+}
+
+/// [`iterate`] for several tasks in lockstep on this thread: every iteration rolls each task out
+/// in turn, then updates all of them in one stacked PPO update (one libtorch call per operation for
+/// all of them). Each task's result is the one [`iterate`] gives it alone, bit for bit; a task
+/// that fails, diverges or is stopped by the hook (`after_iteration(task, stats, policy)`) leaves
+/// the group and the others go on. The outer error is the configuration's (every task's).
+pub fn iterate_group(
+    tasks: &mut [GroupTask<'_>],
+    config: &MopgConfig,
+    make_env: &EnvMaker,
+    after_iteration: &mut dyn FnMut(usize, &IterationStats, &Policy) -> Result<bool, TrainerError>,
+) -> Result<Vec<Result<Vec<IterationStats>, TrainerError>>, TrainerError> {
     config.validate()?;
-    if iterations == 0 {
-        return Ok(Vec::new());
-    }
-    // One intra-op thread: determinism, and parallelism comes from running tasks side by side.
+    let device = config.torch_device()?;
+    // One intra-op thread: determinism, and parallelism comes from running groups side by side.
     tch::set_num_threads(1);
-    let envs = (0..config.num_envs).map(|_| make_env()).collect::<Result<Vec<_>, _>>()?;
-    check_dims(policy, weight, envs[0].spec())?;
-    let mut sampler = Sampler::new(policy, envs, config, mix(seed, STREAM_ENV, policy.meta().iteration))?;
-    let start = policy.meta().iteration;
-    let mut stats = Vec::with_capacity(iterations);
-    for i in 0..iterations {
-        let j = policy.meta().iteration;
-        let lr = if !config.lr_decay {
-            config.lr
-        } else if let Some(total) = config.total_iterations {
-            let k = schedule_start.map_or(j, |s| s + i as u64);
-            config.lr * (1.0 - (k as f64 / total as f64).min(1.0))
-        } else {
-            config.lr * (1.0 - (j - start) as f64 / iterations as f64)
-        };
-        // Nothing here draws from torch's generator (every draw is the trainer's own `Rng`); seeding
-        // it per iteration as the reference does keeps any future torch draw reproducible too.
-        tch::manual_seed(mix(seed, STREAM_TORCH, j) as i64);
-        let t0 = Instant::now();
-        let mut rng = Rng::derive(seed, STREAM_ACTION, j);
-        let (batch, episode_objectives) = sampler.collect(policy, &mut rng, MeanBackend::Runtime)?;
-        let rollout_seconds = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        let mut rng = Rng::derive(seed, STREAM_MINIBATCH, j);
-        let losses = update(policy, weight, &batch, config, lr, &mut rng, j)?;
-        let update_seconds = t1.elapsed().as_secs_f64();
-        policy.meta_mut().iteration += 1;
-        let env_steps = config.num_steps * config.num_envs;
-        let s = IterationStats {
-            iteration: j,
-            lr,
-            env_steps,
-            rollout_seconds,
-            update_seconds,
-            steps_per_second: env_steps as f64 / (rollout_seconds + update_seconds).max(1e-9),
-            episode_objectives,
-            value_loss: losses.value_loss,
-            action_loss: losses.action_loss,
-            grad_norm: losses.grad_norm,
-        };
-        let go_on = after_iteration(&s, policy)?;
-        stats.push(s);
-        if !go_on {
+    let n = tasks.len();
+    let mut results: Vec<Option<Result<Vec<IterationStats>, TrainerError>>> = (0..n).map(|_| None).collect();
+    let mut samplers: Vec<Option<Sampler>> = (0..n).map(|_| None).collect();
+    let mut starts = vec![0u64; n];
+    for (i, t) in tasks.iter_mut().enumerate() {
+        if t.iterations == 0 {
+            results[i] = Some(Ok(Vec::new()));
+            continue;
+        }
+        let sampler = (|| {
+            let envs = (0..config.num_envs).map(|_| make_env()).collect::<Result<Vec<_>, _>>()?;
+            check_dims(t.policy, t.weight, envs[0].spec())?;
+            Sampler::new(t.policy, envs, config, mix(t.seed, STREAM_ENV, t.policy.meta().iteration))
+        })();
+        match sampler {
+            Ok(s) => samplers[i] = Some(s),
+            Err(e) => results[i] = Some(Err(e)),
+        }
+        starts[i] = t.policy.meta().iteration;
+    }
+    let mut stats: Vec<Vec<IterationStats>> = (0..n).map(|_| Vec::new()).collect();
+    loop {
+        let mut rollouts = Vec::new();
+        for (i, t) in tasks.iter_mut().enumerate() {
+            let Some(sampler) = samplers[i].as_mut().filter(|_| results[i].is_none()) else { continue };
+            let done = stats[i].len();
+            let j = t.policy.meta().iteration;
+            let lr = if !config.lr_decay {
+                config.lr
+            } else if let Some(total) = config.total_iterations {
+                let k = t.schedule_start.map_or(j, |s| s + done as u64);
+                config.lr * (1.0 - (k as f64 / total as f64).min(1.0))
+            } else {
+                config.lr * (1.0 - (j - starts[i]) as f64 / t.iterations as f64)
+            };
+            // Nothing here draws from torch's generator (every draw is the trainer's own `Rng`);
+            // seeding it per iteration as the reference does keeps any future torch draw
+            // reproducible too.
+            tch::manual_seed(mix(t.seed, STREAM_TORCH, j) as i64);
+            let t0 = Instant::now();
+            let mut rng = Rng::derive(t.seed, STREAM_ACTION, j);
+            match sampler.collect(t.policy, &mut rng, MeanBackend::Runtime) {
+                Ok((batch, episode_objectives)) => rollouts.push(Rollout {
+                    task: i,
+                    iteration: j,
+                    lr,
+                    batch,
+                    episode_objectives,
+                    seconds: t0.elapsed().as_secs_f64(),
+                }),
+                Err(e) => results[i] = Some(Err(e)),
+            }
+        }
+        if rollouts.is_empty() {
             break;
         }
+        let t1 = Instant::now();
+        let losses = {
+            let mut members = Vec::with_capacity(rollouts.len());
+            let mut rest = tasks.iter_mut().enumerate();
+            for r in &rollouts {
+                if let Some((_, t)) = rest.by_ref().find(|(i, _)| *i == r.task) {
+                    members.push(UpdateMember {
+                        policy: &mut *t.policy,
+                        weight: t.weight,
+                        batch: &r.batch,
+                        lr: r.lr,
+                        rng: Rng::derive(t.seed, STREAM_MINIBATCH, r.iteration),
+                        iteration: r.iteration,
+                    });
+                }
+            }
+            update_together(&mut members, config, device)
+        };
+        // The stack's time, shared out evenly among its tasks.
+        let update_seconds = t1.elapsed().as_secs_f64() / rollouts.len() as f64;
+        for (r, result) in rollouts.into_iter().zip(losses) {
+            let (i, t) = (r.task, &mut tasks[r.task]);
+            let losses = match result {
+                Ok(l) => l,
+                Err(e) => {
+                    results[i] = Some(Err(e));
+                    continue;
+                }
+            };
+            t.policy.meta_mut().iteration += 1;
+            let env_steps = config.num_steps * config.num_envs;
+            let s = IterationStats {
+                iteration: r.iteration,
+                lr: r.lr,
+                env_steps,
+                rollout_seconds: r.seconds,
+                update_seconds,
+                steps_per_second: env_steps as f64 / (r.seconds + update_seconds).max(1e-9),
+                episode_objectives: r.episode_objectives,
+                value_loss: losses.value_loss,
+                action_loss: losses.action_loss,
+                grad_norm: losses.grad_norm,
+            };
+            match after_iteration(i, &s, t.policy) {
+                Ok(go_on) => {
+                    stats[i].push(s);
+                    if !go_on || stats[i].len() == t.iterations {
+                        results[i] = Some(Ok(std::mem::take(&mut stats[i])));
+                    }
+                }
+                Err(e) => results[i] = Some(Err(e)),
+            }
+        }
     }
-    Ok(stats)
+    Ok(results.into_iter().map(|r| r.unwrap_or(Ok(Vec::new()))).collect())
+}
+
+/// One task's rollout of an iteration of [`iterate_group`], waiting for the stacked update.
+struct Rollout {
+    task: usize,
+    iteration: u64,
+    lr: f64,
+    batch: Batch,
+    episode_objectives: Option<Vec<f64>>,
+    seconds: f64,
 }
 
 /// Runs every task for `iterations` iterations side by side, one thread each (tch at one intra-op
@@ -641,6 +743,7 @@ impl Sampler {
 }
 
 /// Means over the minibatches of one update.
+#[derive(Debug, Default)]
 struct Losses {
     value_loss: f64,
     action_loss: f64,
@@ -678,45 +781,77 @@ fn parse_device(text: &str) -> Option<tch::Device> {
     }
 }
 
-/// The PPO update on one batch, on the configured device; the policy is back on the CPU after it
-/// (rollouts read its parameters there), whether the update succeeded or not.
+/// One task's part in a PPO update of several tasks together ([`update_together`]).
+struct UpdateMember<'a> {
+    policy: &'a mut Policy,
+    weight: &'a Weight,
+    batch: &'a Batch,
+    lr: f64,
+    rng: Rng,
+    iteration: u64,
+}
+
+/// The PPO update on one batch, on `device`; the policy is back on the CPU after it (rollouts read
+/// its parameters there), whether the update succeeded or not.
+#[allow(clippy::too_many_arguments)]
 fn update(
     policy: &mut Policy,
     weight: &Weight,
     b: &Batch,
     config: &MopgConfig,
     lr: f64,
-    rng: &mut Rng,
-    iteration: u64,
-) -> Result<Losses, TrainerError> {
-    let device = config.torch_device()?;
-    // Both moves are no-ops on the CPU (`Policy::to_device` returns when nothing moves).
-    policy.to_device(device);
-    let result = update_on(policy, weight, b, config, lr, rng, iteration, device);
-    policy.to_device(tch::Device::Cpu);
-    result
-}
-
-#[allow(clippy::too_many_arguments)]
-fn update_on(
-    policy: &mut Policy,
-    weight: &Weight,
-    b: &Batch,
-    config: &MopgConfig,
-    lr: f64,
-    rng: &mut Rng,
+    rng: Rng,
     iteration: u64,
     device: tch::Device,
 ) -> Result<Losses, TrainerError> {
+    let mut member = [UpdateMember { policy, weight, batch: b, lr, rng, iteration }];
+    let mut results = update_together(&mut member, config, device);
+    results.pop().unwrap_or(Err(TrainerError::Mismatch { what: "updates of one policy", policy: 1, env: 0 }))
+}
+
+/// The PPO update of every member's policy on its own batch, all of them in one [`PolicyStack`]:
+/// each member's result is the one [`update`] gives it alone, bit for bit (the stack computes
+/// every task's numbers with the same kernels), at a fraction of the cost per task. A member whose
+/// loss or gradient turns non-finite gets its error; the others go on.
+fn update_together(
+    members: &mut [UpdateMember<'_>],
+    config: &MopgConfig,
+    device: tch::Device,
+) -> Vec<Result<Losses, TrainerError>> {
+    // Both moves are no-ops on the CPU (`Policy::to_device` returns when nothing moves).
+    members.iter_mut().for_each(|m| m.policy.to_device(device));
+    let results = update_together_on(members, config, device);
+    members.iter_mut().for_each(|m| m.policy.to_device(tch::Device::Cpu));
+    results
+}
+
+/// One member's samples as tensors, with its returns and advantages (computed alone: GAE and the
+/// advantage normalisation are per task).
+struct Prepared {
+    obs: Tensor,
+    actions: Tensor,
+    returns: Tensor,
+    old_values: Tensor,
+    advantages: Tensor,
+    old_log_probs: Tensor,
+}
+
+fn prepare(
+    policy: &Policy,
+    weight: &Weight,
+    b: &Batch,
+    config: &MopgConfig,
+    device: tch::Device,
+) -> Result<Prepared, TrainerError> {
     let (d, a, m) = (policy.obs_dim() as i64, policy.act_dim() as i64, policy.num_objectives());
     let total = b.steps * b.envs;
     let on = |t: Tensor| if device == tch::Device::Cpu { t } else { t.to_device(device) };
     let all_obs = on(Tensor::from_slice(&b.obs).view([-1, d]));
-    let act_t = on(Tensor::from_slice(&b.actions).view([-1, a]));
-    let (values, old_logp) = tch::no_grad(|| {
+    let actions = on(Tensor::from_slice(&b.actions).view([-1, a]));
+    let (values, old_log_probs) = tch::no_grad(|| {
         let v = policy.values(&all_obs);
         let obs = all_obs.narrow(0, 0, total as i64);
-        let lp = policy.log_prob(&obs, &act_t);
+        let lp = policy.log_prob(&obs, &actions);
         (v, lp)
     });
     let values_flat = Vec::<f32>::try_from(&values.flatten(0, -1).to_device(tch::Device::Cpu))?;
@@ -734,54 +869,167 @@ fn update_on(
     let std = var.sqrt();
     adv.iter_mut().for_each(|x| *x = (*x - mean) / (std + 1e-5));
     let adv_f32: Vec<f32> = adv.iter().map(|&x| x as f32).collect();
+    Ok(Prepared {
+        obs: all_obs.narrow(0, 0, total as i64),
+        actions,
+        returns: on(Tensor::from_slice(&returns).view([-1, m as i64])),
+        old_values: values.narrow(0, 0, total as i64),
+        advantages: on(Tensor::from_slice(&adv_f32)),
+        old_log_probs,
+    })
+}
 
-    let obs_t = all_obs.narrow(0, 0, total as i64);
-    let ret_t = on(Tensor::from_slice(&returns).view([-1, m as i64]));
-    let v_old = values.narrow(0, 0, total as i64);
-    let adv_t = on(Tensor::from_slice(&adv_f32));
-    let mb = total / config.minibatches;
-    let clip = config.clip;
-    let mut perm: Vec<i64> = (0..total as i64).collect();
-    let (mut sum_v, mut sum_a, mut sum_g, mut count) = (0.0, 0.0, 0.0, 0usize);
-    for _ in 0..config.epochs {
-        rng.shuffle(&mut perm);
-        for chunk in perm.chunks_exact(mb) {
-            let idx = on(Tensor::from_slice(chunk));
-            let (o, act) = (obs_t.index_select(0, &idx), act_t.index_select(0, &idx));
-            let (ret, vo, ad, lpo) = (
-                ret_t.index_select(0, &idx),
-                v_old.index_select(0, &idx),
-                adv_t.index_select(0, &idx),
-                old_logp.index_select(0, &idx),
-            );
-            let ratio = (policy.log_prob(&o, &act) - lpo).exp();
-            let surr1 = &ratio * &ad;
-            let surr2 = ratio.clamp(1.0 - clip, 1.0 + clip) * &ad;
-            let action_loss = -surr1.minimum(&surr2).mean(Kind::Float);
-            let v = policy.values(&o);
-            let v_clipped = &vo + (&v - &vo).clamp(-clip, clip);
-            let value_loss = (&v - &ret).square().maximum(&(v_clipped - &ret).square()).mean(Kind::Float) * 0.5;
-            let loss = &value_loss * config.value_loss_coef + &action_loss - policy.entropy() * config.entropy_coef;
-            let (lv, la) = (value_loss.double_value(&[]), action_loss.double_value(&[]));
-            if !lv.is_finite() || !la.is_finite() {
-                return Err(TrainerError::Diverged { iteration, what: "loss" });
-            }
-            policy.zero_grad();
-            loss.backward();
-            let g = policy.clip_grad_norm(config.max_grad_norm);
-            if !g.is_finite() {
-                return Err(TrainerError::Diverged { iteration, what: "gradient norm" });
-            }
-            policy.adam_step(lr, config.adam_eps);
-            sum_v += lv;
-            sum_a += la;
-            sum_g += g;
-            count += 1;
+fn update_together_on(
+    members: &mut [UpdateMember<'_>],
+    config: &MopgConfig,
+    device: tch::Device,
+) -> Vec<Result<Losses, TrainerError>> {
+    let mut errors: Vec<Option<TrainerError>> = members.iter().map(|_| None).collect();
+    let mut prepared = Vec::with_capacity(members.len());
+    for (i, m) in members.iter().enumerate() {
+        match prepare(m.policy, m.weight, m.batch, config, device) {
+            Ok(p) => prepared.push((i, p)),
+            Err(e) => errors[i] = Some(e),
         }
     }
-    policy.zero_grad();
-    let c = count.max(1) as f64;
-    Ok(Losses { value_loss: sum_v / c, action_loss: sum_a / c, grad_norm: sum_g / c })
+    let total = members.first().map_or(0, |m| m.batch.steps * m.batch.envs);
+    if let Some(m) = members.iter().find(|m| m.batch.steps * m.batch.envs != total) {
+        let reason = format!("their batches differ ({} and {} samples)", total, m.batch.steps * m.batch.envs);
+        let tasks = members.len();
+        return members.iter().map(|_| Err(TrainerError::StackedUpdate { tasks, reason: reason.clone() })).collect();
+    }
+    let mut losses: Vec<Losses> = members.iter().map(|_| Losses::default()).collect();
+    if !prepared.is_empty() {
+        let active: Vec<usize> = prepared.iter().map(|(i, _)| *i).collect();
+        let stacked = {
+            let policies: Vec<&Policy> = active.iter().map(|&i| &*members[i].policy).collect();
+            PolicyStack::new(&policies, device)
+        };
+        let outcome = stacked.and_then(|mut stack| {
+            epochs(&mut stack, members, &active, &prepared, config, total, &mut losses, &mut errors)?;
+            for (k, &i) in active.iter().enumerate() {
+                stack.write_back(k, members[i].policy);
+            }
+            Ok(())
+        });
+        if let Err(e) = outcome {
+            // Not any one task's failure: every member of the stack gets it.
+            let reason = e.to_string();
+            for &i in &active {
+                errors[i]
+                    .get_or_insert_with(|| TrainerError::StackedUpdate { tasks: active.len(), reason: reason.clone() });
+            }
+        }
+    }
+    errors
+        .into_iter()
+        .zip(losses)
+        .map(|(e, l)| match e {
+            Some(e) => Err(e),
+            None => Ok(l),
+        })
+        .collect()
+}
+
+/// The epochs of minibatches of a stacked update. Member `active[k]` is row `k` of the stack; each
+/// shuffles its own samples with its own generator, exactly as it would alone.
+#[allow(clippy::too_many_arguments)]
+fn epochs(
+    stack: &mut PolicyStack,
+    members: &mut [UpdateMember<'_>],
+    active: &[usize],
+    prepared: &[(usize, Prepared)],
+    config: &MopgConfig,
+    total: usize,
+    losses: &mut [Losses],
+    errors: &mut [Option<TrainerError>],
+) -> Result<(), TrainerError> {
+    let k = active.len() as i64;
+    // Every sample's columns side by side (observation, action, returns, old values, advantage, old
+    // log-probability), so a minibatch is one gather however many tasks the stack holds.
+    let columns: Vec<Tensor> = prepared
+        .iter()
+        .map(|(_, p)| {
+            let (adv, logp) = (p.advantages.view([-1, 1]), p.old_log_probs.view([-1, 1]));
+            Tensor::cat(&[&p.obs, &p.actions, &p.returns, &p.old_values, &adv, &logp], 1)
+        })
+        .collect();
+    let samples = Tensor::cat(&columns, 0);
+    let widths = [prepared[0].1.obs.size()[1], prepared[0].1.actions.size()[1], prepared[0].1.returns.size()[1]];
+    let (d, a, m) = (widths[0], widths[1], widths[2]);
+    let mb = total / config.minibatches;
+    let clip = config.clip;
+    let lrs: Vec<f64> = active.iter().map(|&i| members[i].lr).collect();
+    let mut perms: Vec<Vec<i64>> = active.iter().map(|_| (0..total as i64).collect()).collect();
+    let mut counts = vec![0usize; active.len()];
+    let mut index = Vec::with_capacity(active.len() * mb);
+    let device = samples.device();
+    for _ in 0..config.epochs {
+        for (perm, &i) in perms.iter_mut().zip(active) {
+            members[i].rng.shuffle(perm);
+        }
+        for c in 0..total / mb.max(1) {
+            index.clear();
+            for (row, perm) in perms.iter().enumerate() {
+                let offset = (row * total) as i64;
+                index.extend(perm[c * mb..(c + 1) * mb].iter().map(|j| j + offset));
+            }
+            let idx = Tensor::from_slice(&index).to_device(device);
+            let mbi = mb as i64;
+            let batch = samples.index_select(0, &idx).view([k, mbi, -1]);
+            let o = batch.narrow(2, 0, d);
+            let act = batch.narrow(2, d, a);
+            let ret = batch.narrow(2, d + a, m);
+            let vo = batch.narrow(2, d + a + m, m);
+            let ad = batch.select(2, d + a + 2 * m);
+            let lpo = batch.select(2, d + a + 2 * m + 1);
+            let ratio = (stack.log_prob(&o, &act) - lpo).exp();
+            let surr1 = &ratio * &ad;
+            let surr2 = ratio.clamp(1.0 - clip, 1.0 + clip) * &ad;
+            let action_loss = -surr1.minimum(&surr2).mean_dim([1i64].as_slice(), false, Kind::Float);
+            let v = stack.values(&o);
+            let v_clipped = &vo + (&v - &vo).clamp(-clip, clip);
+            let value_loss = (&v - &ret).square().maximum(&(v_clipped - &ret).square()).mean_dim(
+                [1i64, 2].as_slice(),
+                false,
+                Kind::Float,
+            ) * 0.5;
+            let base = &value_loss * config.value_loss_coef + &action_loss;
+            // Without a bonus the entropy term adds exact zeros (the reference's default).
+            let loss = if config.entropy_coef == 0.0 { base } else { base - stack.entropy() * config.entropy_coef };
+            let lv = Vec::<f32>::try_from(&value_loss.detach().to_device(tch::Device::Cpu))?;
+            let la = Vec::<f32>::try_from(&action_loss.detach().to_device(tch::Device::Cpu))?;
+            stack.zero_grad();
+            // The sum's gradient is each task's own: no task's loss reaches another's parameters.
+            loss.sum(Kind::Float).backward();
+            let norms = stack.clip_grad_norm(config.max_grad_norm)?;
+            stack.adam_step(&lrs, config.adam_eps);
+            for (row, &i) in active.iter().enumerate() {
+                if errors[i].is_some() {
+                    continue;
+                }
+                let (lv, la, g) = (f64::from(lv[row]), f64::from(la[row]), norms[row]);
+                let iteration = members[i].iteration;
+                if !lv.is_finite() || !la.is_finite() {
+                    errors[i] = Some(TrainerError::Diverged { iteration, what: "loss" });
+                } else if !g.is_finite() {
+                    errors[i] = Some(TrainerError::Diverged { iteration, what: "gradient norm" });
+                } else {
+                    losses[i].value_loss += lv;
+                    losses[i].action_loss += la;
+                    losses[i].grad_norm += g;
+                    counts[row] += 1;
+                }
+            }
+        }
+    }
+    stack.zero_grad();
+    for (row, &i) in active.iter().enumerate() {
+        let c = counts[row].max(1) as f64;
+        let l = &mut losses[i];
+        (l.value_loss, l.action_loss, l.grad_norm) = (l.value_loss / c, l.action_loss / c, l.grad_norm / c);
+    }
+    Ok(())
 }
 
 /// Env steps per second of sample collection alone with either way of computing the mean (for the
@@ -820,13 +1068,14 @@ pub fn gradient_norm_of_one_update(
     let mut rng = Rng::new(seed);
     let (batch, _) = sampler.collect(policy, &mut rng, MeanBackend::Runtime)?;
     let one_epoch = MopgConfig { epochs: 1, ..config.clone() };
-    let losses = update(policy, weight, &batch, &one_epoch, config.lr, &mut rng, 0)?;
+    let losses = update(policy, weight, &batch, &one_epoch, config.lr, rng, 0, config.torch_device()?)?;
     Ok(losses.grad_norm)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::PointMass;
 
     #[test]
     fn defaults_are_the_reference_table() {
@@ -875,5 +1124,190 @@ mod tests {
         assert_eq!(r[1], 1.0);
         assert!((r[2] - 1.5).abs() < 1e-6); // 1 + 0.5·V(s_3)
         assert!((r[0] - (1.0 + 0.5 * 1.0)).abs() < 1e-6); // δ_0 + γλ δ_1 with δ_1 = 0
+    }
+
+    /// The PPO update of one policy written plainly with [`Policy`]'s own methods (the code before
+    /// stacks): what a stack must reproduce for each of its tasks.
+    #[allow(clippy::too_many_arguments)]
+    fn reference_update(
+        policy: &mut Policy,
+        weight: &Weight,
+        b: &Batch,
+        config: &MopgConfig,
+        lr: f64,
+        rng: &mut Rng,
+        iteration: u64,
+        device: tch::Device,
+    ) -> Result<Losses, TrainerError> {
+        // Returns and advantages are per task in either code; the minibatch loop is what differs.
+        let total = b.steps * b.envs;
+        let on = |t: Tensor| if device == tch::Device::Cpu { t } else { t.to_device(device) };
+        let Prepared {
+            obs: obs_t,
+            actions: act_t,
+            returns: ret_t,
+            old_values: v_old,
+            advantages: adv_t,
+            old_log_probs: old_logp,
+        } = prepare(policy, weight, b, config, device)?;
+        let mb = total / config.minibatches;
+        let clip = config.clip;
+        let mut perm: Vec<i64> = (0..total as i64).collect();
+        let (mut sum_v, mut sum_a, mut sum_g, mut count) = (0.0, 0.0, 0.0, 0usize);
+        for _ in 0..config.epochs {
+            rng.shuffle(&mut perm);
+            for chunk in perm.chunks_exact(mb) {
+                let idx = on(Tensor::from_slice(chunk));
+                let (o, act) = (obs_t.index_select(0, &idx), act_t.index_select(0, &idx));
+                let (ret, vo, ad, lpo) = (
+                    ret_t.index_select(0, &idx),
+                    v_old.index_select(0, &idx),
+                    adv_t.index_select(0, &idx),
+                    old_logp.index_select(0, &idx),
+                );
+                let ratio = (policy.log_prob(&o, &act) - lpo).exp();
+                let surr1 = &ratio * &ad;
+                let surr2 = ratio.clamp(1.0 - clip, 1.0 + clip) * &ad;
+                let action_loss = -surr1.minimum(&surr2).mean(Kind::Float);
+                let v = policy.values(&o);
+                let v_clipped = &vo + (&v - &vo).clamp(-clip, clip);
+                let value_loss = (&v - &ret).square().maximum(&(v_clipped - &ret).square()).mean(Kind::Float) * 0.5;
+                let loss = &value_loss * config.value_loss_coef + &action_loss - policy.entropy() * config.entropy_coef;
+                let (lv, la) = (value_loss.double_value(&[]), action_loss.double_value(&[]));
+                if !lv.is_finite() || !la.is_finite() {
+                    return Err(TrainerError::Diverged { iteration, what: "loss" });
+                }
+                policy.zero_grad();
+                loss.backward();
+                let g = policy.clip_grad_norm(config.max_grad_norm);
+                if !g.is_finite() {
+                    return Err(TrainerError::Diverged { iteration, what: "gradient norm" });
+                }
+                policy.adam_step(lr, config.adam_eps);
+                sum_v += lv;
+                sum_a += la;
+                sum_g += g;
+                count += 1;
+            }
+        }
+        policy.zero_grad();
+        let c = count.max(1) as f64;
+        Ok(Losses { value_loss: sum_v / c, action_loss: sum_a / c, grad_norm: sum_g / c })
+    }
+
+    fn samples(policy: &mut Policy, config: &MopgConfig, seed: u64) -> Batch {
+        let envs = (0..config.num_envs).map(|_| PointMass::boxed()).collect::<Result<Vec<_>, _>>().unwrap();
+        let mut sampler = Sampler::new(policy, envs, config, seed).unwrap();
+        sampler.collect(policy, &mut Rng::new(seed), MeanBackend::Runtime).unwrap().0
+    }
+
+    fn bits(t: &[f32]) -> Vec<u32> {
+        t.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// Three policies at different points of training (different Adam step counts, weights and
+    /// learning rates) and their samples.
+    fn three_tasks(config: &MopgConfig) -> (Vec<Policy>, [Weight; 3], [f64; 3], Vec<Batch>) {
+        let spec = PointMass::boxed().unwrap().spec().clone();
+        let mut policies: Vec<Policy> = (0..3).map(|i| config.new_policy(&spec, 10 + i).unwrap()).collect();
+        // Give two of them some history, so their Adam moments and step counts differ.
+        for (i, p) in policies.iter_mut().enumerate().skip(1) {
+            let b = samples(p, config, 50 + i as u64);
+            let w = Weight::new(&[0.5, 0.5]).unwrap();
+            reference_update(p, &w, &b, config, 3e-4, &mut Rng::new(i as u64), 0, tch::Device::Cpu).unwrap();
+        }
+        let weights = [[1.0, 0.0], [0.3, 0.7], [0.5, 0.5]].map(|w| Weight::new(&w).unwrap());
+        let batches = policies.iter_mut().enumerate().map(|(i, p)| samples(p, config, 7 + i as u64)).collect();
+        (policies, weights, [3e-4, 2e-4, 1e-4], batches)
+    }
+
+    fn stacked(
+        policies: &mut [Policy],
+        weights: &[Weight],
+        lrs: &[f64],
+        batches: &[Batch],
+        rows: std::ops::Range<usize>,
+        config: &MopgConfig,
+    ) -> Vec<Losses> {
+        let mut members: Vec<UpdateMember<'_>> = policies[rows.clone()]
+            .iter_mut()
+            .zip(rows)
+            .map(|(p, i)| UpdateMember {
+                policy: p,
+                weight: &weights[i],
+                batch: &batches[i],
+                lr: lrs[i],
+                rng: Rng::new(100 + i as u64),
+                iteration: 5,
+            })
+            .collect();
+        update_together(&mut members, config, tch::Device::Cpu).into_iter().map(Result::unwrap).collect()
+    }
+
+    /// A task's update does not depend on the tasks that share its stack: three together give each
+    /// exactly what a stack of one gives it (parameters, Adam state, losses).
+    #[test]
+    fn a_tasks_stacked_update_does_not_depend_on_its_neighbours() {
+        let config = MopgConfig { num_steps: 64, num_envs: 2, minibatches: 4, epochs: 3, ..MopgConfig::default() };
+        let (policies, weights, lrs, batches) = three_tasks(&config);
+        let (mut alone, mut together) = (policies.clone(), policies);
+        let expected: Vec<Losses> =
+            (0..3).flat_map(|i| stacked(&mut alone, &weights, &lrs, &batches, i..i + 1, &config)).collect();
+        let got = stacked(&mut together, &weights, &lrs, &batches, 0..3, &config);
+        for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
+            assert_eq!(
+                (g.value_loss, g.action_loss, g.grad_norm),
+                (e.value_loss, e.action_loss, e.grad_norm),
+                "task {i}"
+            );
+            assert_eq!(bits(&together[i].flat_params().unwrap()), bits(&alone[i].flat_params().unwrap()), "task {i}");
+            assert_eq!(together[i].meta().adam_step, alone[i].meta().adam_step);
+        }
+        // The Adam moments too: one more step from each gives the same parameters.
+        let (mut t, mut a) = (together, alone);
+        stacked(&mut t, &weights, &lrs, &batches, 0..3, &config);
+        for i in 0..3 {
+            stacked(&mut a, &weights, &lrs, &batches, i..i + 1, &config);
+            assert_eq!(bits(&t[i].flat_params().unwrap()), bits(&a[i].flat_params().unwrap()), "task {i}, next step");
+        }
+    }
+
+    /// The stacked update is the plain PPO update: batched products sum in another order, so the
+    /// two agree to rounding, not bit for bit.
+    #[test]
+    fn a_stacked_update_is_the_plain_ppo_update() {
+        let config = MopgConfig { num_steps: 64, num_envs: 2, minibatches: 4, epochs: 3, ..MopgConfig::default() };
+        let (policies, weights, lrs, batches) = three_tasks(&config);
+        let (mut plain, mut together) = (policies.clone(), policies);
+        let got = stacked(&mut together, &weights, &lrs, &batches, 0..3, &config);
+        for i in 0..3 {
+            let mut rng = Rng::new(100 + i as u64);
+            let e = reference_update(
+                &mut plain[i],
+                &weights[i],
+                &batches[i],
+                &config,
+                lrs[i],
+                &mut rng,
+                5,
+                tch::Device::Cpu,
+            )
+            .unwrap();
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-4 * (1.0 + b.abs());
+            let g = &got[i];
+            assert!(close(g.value_loss, e.value_loss) && close(g.action_loss, e.action_loss), "task {i}");
+            assert!(close(g.grad_norm, e.grad_norm), "task {i}: {} against {}", g.grad_norm, e.grad_norm);
+            let (p, q) = (together[i].flat_params().unwrap(), plain[i].flat_params().unwrap());
+            let before = policies_before(i, &config);
+            let moved: f32 = q.iter().zip(&before).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            let apart: f32 = p.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(moved > 1e-4, "task {i}: the update moved the parameters by {moved} only");
+            assert!(apart <= 1e-3 * moved, "task {i}: stacked and plain differ by {apart}, the update moved {moved}");
+            assert_eq!(together[i].meta().adam_step, plain[i].meta().adam_step);
+        }
+    }
+
+    fn policies_before(i: usize, config: &MopgConfig) -> Vec<f32> {
+        three_tasks(config).0[i].flat_params().unwrap()
     }
 }

@@ -428,6 +428,169 @@ impl Policy {
     }
 }
 
+/// Policies of one architecture stacked along a leading task axis, for a PPO update of several
+/// tasks together (issue 10 item 8): the parameters are one `[K, n]` leaf tensor, each layer a
+/// `[K, …]` view, and every matrix product a batched one. At these network sizes libtorch's cost
+/// per operation, not the arithmetic, dominates an update, and a stack pays it once for K tasks.
+///
+/// Each task's numbers are computed exactly as [`Policy`]'s own (the same kernels on each slice;
+/// reductions and the gradient clip per task), so a task's update does not depend on which other
+/// tasks share its stack: `mopg`'s tests compare a stack's update with one policy's, bit for bit.
+#[derive(Debug)]
+pub(crate) struct PolicyStack {
+    flat: Tensor,
+    m: Tensor,
+    v: Tensor,
+    steps: Vec<u64>,
+    slots: Vec<Slot>,
+    actor_layers: usize,
+}
+
+impl PolicyStack {
+    /// Stacks `policies` (one architecture) on `device`.
+    pub(crate) fn new(policies: &[&Policy], device: tch::Device) -> Result<Self, TrainerError> {
+        let first = policies.first().ok_or(TrainerError::Mismatch { what: "policies to stack", policy: 0, env: 1 })?;
+        for p in policies {
+            let same = p.slots.len() == first.slots.len()
+                && p.slots.iter().zip(&first.slots).all(|(a, b)| a.offset == b.offset && a.shape == b.shape);
+            if !same {
+                return Err(TrainerError::Mismatch {
+                    what: "parameters of policies updated together (one architecture)",
+                    policy: p.flat.numel(),
+                    env: first.flat.numel(),
+                });
+            }
+        }
+        let stack = |f: &dyn Fn(&Policy) -> Tensor| {
+            let rows: Vec<Tensor> = policies.iter().map(|p| f(p)).collect();
+            Tensor::stack(&rows, 0).to_device(device)
+        };
+        Ok(Self {
+            flat: stack(&|p| p.flat.detach()).set_requires_grad(true),
+            m: stack(&|p| p.adam.m.shallow_clone()),
+            v: stack(&|p| p.adam.v.shallow_clone()),
+            steps: policies.iter().map(|p| p.adam.step).collect(),
+            slots: first.slots.clone(),
+            actor_layers: first.meta.actor_hidden.len() + 1,
+        })
+    }
+
+    /// Number of policies K.
+    pub(crate) fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Slot `i` as a `[K, shape…]` view; a bias as `[K, 1, out]`, to broadcast over a batch.
+    fn param(&self, i: usize) -> Tensor {
+        let s = &self.slots[i];
+        let k = self.len() as i64;
+        let mut shape = vec![k];
+        if s.shape.len() == 1 {
+            shape.push(1);
+        }
+        shape.extend(&s.shape);
+        self.flat.narrow(1, s.offset as i64, s.len() as i64).view(shape.as_slice())
+    }
+
+    fn mlp(&self, first_slot: usize, layers: usize, x: &Tensor) -> Tensor {
+        let mut h = x.shallow_clone();
+        for l in 0..layers {
+            let (w, b) = (self.param(first_slot + 2 * l), self.param(first_slot + 2 * l + 1));
+            h = b.baddbmm(&h, &w.transpose(1, 2), 1.0, 1.0);
+            if l + 1 < layers {
+                h = h.tanh();
+            }
+        }
+        h
+    }
+
+    fn log_std(&self) -> Tensor {
+        self.param(2 * self.actor_layers)
+    }
+
+    /// Critic values `[K, B, m]` of normalised observations `[K, B, obs_dim]`.
+    pub(crate) fn values(&self, obs: &Tensor) -> Tensor {
+        let critic = 2 * self.actor_layers + 1;
+        self.mlp(critic, (self.slots.len() - critic) / 2, obs)
+    }
+
+    /// log π(a|s) `[K, B]`, as [`Policy::log_prob`] per task.
+    pub(crate) fn log_prob(&self, obs: &Tensor, actions: &Tensor) -> Tensor {
+        let mean = self.mlp(0, self.actor_layers, obs);
+        let log_std = self.log_std();
+        let z = (actions - mean) / log_std.exp();
+        (z.square() * -0.5 - &log_std - 0.5 * LN_2PI).sum_dim_intlist([2i64].as_slice(), false, Kind::Float)
+    }
+
+    /// The Gaussians' entropies `[K]`, as [`Policy::entropy`] per task.
+    pub(crate) fn entropy(&self) -> Tensor {
+        (self.log_std() + 0.5 * (1.0 + LN_2PI)).sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float)
+    }
+
+    /// Clears the gradient.
+    pub(crate) fn zero_grad(&self) {
+        self.flat.shallow_clone().zero_grad();
+    }
+
+    /// [`Policy::clip_grad_norm`] for each task: returns each task's norm before clipping.
+    pub(crate) fn clip_grad_norm(&self, max_norm: f64) -> Result<Vec<f64>, tch::TchError> {
+        tch::no_grad(|| {
+            let g = self.flat.grad();
+            if !g.defined() {
+                return Ok(vec![0.0; self.len()]);
+            }
+            let sums = g.square().f_sum_dim_intlist([1i64].as_slice(), false, Kind::Double)?;
+            let norms: Vec<f64> =
+                Vec::<f64>::try_from(&sums.to_device(tch::Device::Cpu))?.iter().map(|s| s.sqrt()).collect();
+            let coefs: Vec<f32> = norms.iter().map(|n| (max_norm / (n + 1e-6)).min(1.0) as f32).collect();
+            if coefs.iter().any(|&c| c < 1.0) {
+                // Rows that need no clip are multiplied by exactly 1.
+                let column = Tensor::from_slice(&coefs).view([-1, 1]).to_device(g.device());
+                let _ = g.shallow_clone().g_mul_(&column);
+            }
+            Ok(norms)
+        })
+    }
+
+    /// [`Policy::adam_step`] for each task, task `k` with learning rate `lrs[k]`.
+    pub(crate) fn adam_step(&mut self, lrs: &[f64], eps: f64) {
+        let (b1, b2) = BETAS;
+        let g = self.flat.grad();
+        if !g.defined() {
+            return;
+        }
+        let k = self.len() as i64;
+        let device = self.flat.device();
+        // Per-task scalars as [K, 1] columns. `Policy::adam_step` divides by the scalar √bc₂, which
+        // ATen computes as a product with its f32 reciprocal; the column holds that reciprocal.
+        let (mut inv_sqrt_bc2, mut step_size) = (Vec::with_capacity(lrs.len()), Vec::with_capacity(lrs.len()));
+        for (step, lr) in self.steps.iter_mut().zip(lrs) {
+            *step += 1;
+            let t = *step as i32;
+            let (bc1, bc2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+            inv_sqrt_bc2.push(1.0f32 / bc2.sqrt() as f32);
+            step_size.push((lr / bc1) as f32);
+        }
+        let column = |v: &[f32]| Tensor::from_slice(v).view([k, 1]).to_device(device);
+        let (inv_sqrt_bc2, step_size) = (column(&inv_sqrt_bc2), column(&step_size));
+        tch::no_grad(|| {
+            let _ = self.m.g_mul_scalar_(b1).g_add_(&(&g * (1.0 - b1)));
+            let _ = self.v.g_mul_scalar_(b2).g_add_(&(g.square() * (1.0 - b2)));
+            let denom = self.v.sqrt() * inv_sqrt_bc2 + eps;
+            let update = &self.m / denom * step_size;
+            let _ = self.flat.shallow_clone().g_sub_(&update);
+        });
+    }
+
+    /// Writes task `k`'s parameters, Adam moments and step count back into `policy` (on the CPU).
+    pub(crate) fn write_back(&self, k: usize, policy: &mut Policy) {
+        let row = |t: &Tensor| t.detach().select(0, k as i64).to_device(tch::Device::Cpu).copy();
+        policy.flat = row(&self.flat).set_requires_grad(true);
+        policy.adam = Adam { m: row(&self.m), v: row(&self.v), step: self.steps[k] };
+        policy.meta.adam_step = self.steps[k];
+    }
+}
+
 impl Clone for Policy {
     /// A deep copy: parameters, Adam state and normalisers are duplicated, nothing is shared.
     fn clone(&self) -> Self {

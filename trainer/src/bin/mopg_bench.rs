@@ -1,7 +1,10 @@
 //! Benchmark: env steps per second of whole MOPG iterations (rollout + update) per problem, and of
 //! sample collection alone with the runtime MLP against single-observation tch forwards.
 //!
-//! `cargo run --release -p pgmorl-trainer --bin mopg-bench [-- PROBLEM… [--iterations N]]`
+//! Then, for the first problem, the PPO update of K tasks stacked together (`mopg::iterate_group`,
+//! as a generation's tasks run on one worker): seconds of update per task and iteration.
+//!
+//! `cargo run --release -p pgmorl-trainer --bin mopg-bench [-- PROBLEM… [--iterations N] [--together 1,3,6]]`
 
 use std::time::Instant;
 
@@ -18,9 +21,12 @@ fn main() -> Result<(), TrainerError> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut iterations = 2usize;
     let mut problems = Vec::new();
+    let mut together = vec![1usize, 3, 6];
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        if a == "--iterations" {
+        if a == "--together" {
+            together = it.next().map(|v| v.split(',').filter_map(|k| k.parse().ok()).collect()).unwrap_or(together);
+        } else if a == "--iterations" {
             iterations = it.next().and_then(|v| v.parse().ok()).unwrap_or(iterations);
         } else {
             problems.push(a.clone());
@@ -71,6 +77,35 @@ fn main() -> Result<(), TrainerError> {
             tch,
             100.0 * (1.0 - tch / rt)
         );
+    }
+    if let Some(name) = problems.iter().find(|p| p.as_str() != "point-mass").or(problems.first()) {
+        println!("\nPPO update of K {name} tasks stacked together, one thread ({iterations} iterations)");
+        println!("{:>4} {:>18} {:>18} {:>16}", "K", "update s / task", "rollout s / task", "iter st/s");
+        let maker = || make_env(name);
+        let spec = make_env(name).map_err(TrainerError::from)?.spec().clone();
+        let weight = Weight::new(&vec![1.0 / spec.num_objectives as f32; spec.num_objectives])?;
+        for &k in &together {
+            let mut policies: Vec<_> =
+                (0..k).map(|i| config.new_policy(&spec, 1 + i as u64)).collect::<Result<_, _>>()?;
+            let mut tasks: Vec<mopg::GroupTask<'_>> = policies
+                .iter_mut()
+                .enumerate()
+                .map(|(i, p)| mopg::GroupTask {
+                    policy: p,
+                    weight: &weight,
+                    iterations,
+                    seed: 1 + i as u64,
+                    schedule_start: None,
+                })
+                .collect();
+            let results = mopg::iterate_group(&mut tasks, &config, &maker, &mut |_, _, _| Ok(true))?;
+            let stats: Vec<_> = results.into_iter().collect::<Result<Vec<_>, _>>()?.into_iter().flatten().collect();
+            let n = stats.len().max(1) as f64;
+            let upd = stats.iter().map(|s| s.update_seconds).sum::<f64>() / n;
+            let roll = stats.iter().map(|s| s.rollout_seconds).sum::<f64>() / n;
+            let steps = stats.iter().map(|s| s.env_steps as f64).sum::<f64>() / n;
+            println!("{k:>4} {upd:>18.3} {roll:>18.3} {:>16.0}", steps / (upd + roll));
+        }
     }
     Ok(())
 }

@@ -1310,4 +1310,46 @@ mod tests {
     fn policies_before(i: usize, config: &MopgConfig) -> Vec<f32> {
         three_tasks(config).0[i].flat_params().unwrap()
     }
+
+    /// A task that diverges inside a group leaves it with its error, and its NaNs reach no other
+    /// task: the others end exactly as they would alone.
+    #[test]
+    fn a_diverging_task_leaves_its_group_and_the_others_are_untouched() {
+        let config = MopgConfig { num_steps: 32, num_envs: 2, minibatches: 2, epochs: 2, ..MopgConfig::default() };
+        let spec = PointMass::boxed().unwrap().spec().clone();
+        let weight = Weight::new(&[0.6, 0.4]).unwrap();
+        let mut policies: Vec<Policy> = (0..3).map(|i| config.new_policy(&spec, 30 + i).unwrap()).collect();
+        // Task 1's return normaliser is poisoned: its rewards, returns and losses are NaN.
+        policies[1].meta_mut().ret_rms.var = vec![f64::NAN; 2];
+        let maker: &EnvMaker = &PointMass::boxed;
+        let mut alone = policies.clone();
+        let expected: Vec<_> = alone
+            .iter_mut()
+            .enumerate()
+            .map(|(i, p)| iterate(p, &weight, 2, &config, 5 + i as u64, None, maker, &mut |_, _| Ok(true)))
+            .collect();
+        let mut tasks: Vec<GroupTask<'_>> = policies
+            .iter_mut()
+            .enumerate()
+            .map(|(i, p)| GroupTask {
+                policy: p,
+                weight: &weight,
+                iterations: 2,
+                seed: 5 + i as u64,
+                schedule_start: None,
+            })
+            .collect();
+        let got = iterate_group(&mut tasks, &config, maker, &mut |_, _, _| Ok(true)).unwrap();
+        drop(tasks);
+        assert!(matches!(got[1], Err(TrainerError::Diverged { .. })), "{:?}", got[1]);
+        assert!(matches!(expected[1], Err(TrainerError::Diverged { .. })));
+        for i in [0, 2] {
+            let (g, e) = (got[i].as_ref().unwrap(), expected[i].as_ref().unwrap());
+            assert_eq!(g.len(), 2);
+            let losses =
+                |s: &[IterationStats]| s.iter().map(|s| (s.value_loss, s.action_loss, s.grad_norm)).collect::<Vec<_>>();
+            assert_eq!(losses(g), losses(e), "task {i}");
+            assert_eq!(bits(&policies[i].flat_params().unwrap()), bits(&alone[i].flat_params().unwrap()), "task {i}");
+        }
+    }
 }

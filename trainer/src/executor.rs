@@ -106,9 +106,8 @@ pub fn run_task(spec: TaskSpec, ctx: &TaskContext<'_>) -> TaskOutcome {
 /// Runs several tasks in lockstep on this thread ([`mopg::iterate_group`]: one stacked PPO
 /// update per iteration for all of them), each exactly as [`run_task`] would run it alone. The
 /// outcomes are in the order of `specs`.
-pub fn run_group(specs: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome> {
+pub fn run_group(mut specs: Vec<TaskSpec>, ctx: &TaskContext<'_>) -> Vec<TaskOutcome> {
     let (episodes, deterministic) = (ctx.mopg.eval_episodes, ctx.mopg.eval_deterministic_reset);
-    let mut specs = specs;
     let mut outcomes: Vec<TaskOutcome> = specs
         .iter()
         .map(|spec| TaskOutcome {
@@ -291,12 +290,11 @@ impl Executor for Threads {
                         let Some(specs) = queue[g].lock().unwrap_or_else(|p| p.into_inner()).take() else {
                             continue;
                         };
-                        let indices: Vec<usize> = specs.iter().map(|s| s.index).collect();
                         // A panic inside libtorch or an environment ends this group's tasks, not the run.
                         let run = || {
                             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_group(specs, ctx)))
                                 .unwrap_or_else(|payload| {
-                                    indices.iter().map(|&i| panicked(i, payload.as_ref())).collect()
+                                    groups[g].clone().map(|i| panicked(i, payload.as_ref())).collect()
                                 })
                         };
                         let outcomes = match &pool {

@@ -884,6 +884,12 @@ fn update_together_on(
     config: &MopgConfig,
     device: tch::Device,
 ) -> Vec<Result<Losses, TrainerError>> {
+    let total = members.first().map_or(0, |m| m.batch.steps * m.batch.envs);
+    if let Some(m) = members.iter().find(|m| m.batch.steps * m.batch.envs != total) {
+        let reason = format!("their batches differ ({} and {} samples)", total, m.batch.steps * m.batch.envs);
+        let tasks = members.len();
+        return members.iter().map(|_| Err(TrainerError::StackedUpdate { tasks, reason: reason.clone() })).collect();
+    }
     let mut errors: Vec<Option<TrainerError>> = members.iter().map(|_| None).collect();
     let mut prepared = Vec::with_capacity(members.len());
     for (i, m) in members.iter().enumerate() {
@@ -891,12 +897,6 @@ fn update_together_on(
             Ok(p) => prepared.push((i, p)),
             Err(e) => errors[i] = Some(e),
         }
-    }
-    let total = members.first().map_or(0, |m| m.batch.steps * m.batch.envs);
-    if let Some(m) = members.iter().find(|m| m.batch.steps * m.batch.envs != total) {
-        let reason = format!("their batches differ ({} and {} samples)", total, m.batch.steps * m.batch.envs);
-        let tasks = members.len();
-        return members.iter().map(|_| Err(TrainerError::StackedUpdate { tasks, reason: reason.clone() })).collect();
     }
     let mut losses: Vec<Losses> = members.iter().map(|_| Losses::default()).collect();
     if !prepared.is_empty() {

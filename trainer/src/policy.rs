@@ -430,12 +430,13 @@ impl Policy {
 
 /// Policies of one architecture stacked along a leading task axis, for a PPO update of several
 /// tasks together (issue 10 item 8): the parameters are one `[K, n]` leaf tensor, each layer a
-/// `[K, …]` view, and every matrix product a batched one. At these network sizes libtorch's cost
-/// per operation, not the arithmetic, dominates an update, and a stack pays it once for K tasks.
+/// `[K, …]` view, and every matrix product a batched one. At these network sizes much of an update
+/// is libtorch's cost per operation, and a stack pays it once for K tasks.
 ///
-/// Each task's numbers are computed exactly as [`Policy`]'s own (the same kernels on each slice;
-/// reductions and the gradient clip per task), so a task's update does not depend on which other
-/// tasks share its stack: `mopg`'s tests compare a stack's update with one policy's, bit for bit.
+/// Every computation is per task (batched products slice by slice, reductions per row, the clip
+/// and Adam per row), so a task's update does not depend on which other tasks share its stack:
+/// `mopg`'s tests compare a stack of three with stacks of one, bit for bit. Against [`Policy`]'s
+/// own methods the batched products sum in another order: equal to rounding (also tested).
 #[derive(Debug)]
 pub(crate) struct PolicyStack {
     flat: Tensor,
@@ -561,8 +562,7 @@ impl PolicyStack {
         }
         let k = self.len() as i64;
         let device = self.flat.device();
-        // Per-task scalars as [K, 1] columns. `Policy::adam_step` divides by the scalar √bc₂, which
-        // ATen computes as a product with its f32 reciprocal; the column holds that reciprocal.
+        // Per-task scalars (each task's own step count and learning rate) as [K, 1] columns.
         let (mut inv_sqrt_bc2, mut step_size) = (Vec::with_capacity(lrs.len()), Vec::with_capacity(lrs.len()));
         for (step, lr) in self.steps.iter_mut().zip(lrs) {
             *step += 1;

@@ -9,7 +9,8 @@ Setup (throwaway venv, never committed; nothing here needs the network once it e
 
 Options: `--agreement BIN` (default: $CARGO_TARGET_DIR/release/agreement or target/release/agreement),
 `--only ROBOT[,ROBOT]`, `--copies N` (perturbed MuJoCo copies, default 5), `--eps E` (their perturbation,
-default 1e-6), `--json FILE` (every row with its raw figures).
+default 1e-6), `--json FILE` (every row with its raw figures), `--mujoco-contacts` (our planar robots
+with MuJoCo's soft contact model, `PlanarEnv::set_mujoco_contacts`).
 
 What it does, per (robot, program):
 * MuJoCo: PGMORL's model (scripts/agreement-assets/, verbatim from mit-gfx/PGMORL; the Hopper's and
@@ -246,9 +247,10 @@ class Mj:
 # ---------------------------------------------------------------- our side
 
 
-def ours(binary, robot, actions):
+def ours(binary, robot, actions, mujoco_contacts=False):
     text = "\n".join(" ".join(repr(float(a)) for a in row) for row in actions) + "\n"
-    p = subprocess.run([binary, "--env", robot], input=text, capture_output=True, text=True)
+    extra = ["--mujoco-contacts"] if mujoco_contacts and robot != "ant" else []
+    p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
     rewards, torso = [], []
@@ -279,7 +281,7 @@ def sum_tol(mj_sum, spread, steps):
     return max(0.1 * abs(mj_sum), spread, 0.01 * steps)
 
 
-def compare(robot, prog, desc, mj, binary, copies, eps):
+def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=False):
     n_act = mj.model.nu
     actions = [prog(k, mj.dt) for k in range(HORIZON)]
     r_mj, x_mj = mj.run(actions)
@@ -291,7 +293,7 @@ def compare(robot, prog, desc, mj, binary, copies, eps):
         if robot == "ant":
             dq[3:7] = 0.0  # the root quaternion stays exact
         perturbed.append(mj.run(actions, dq))
-    r_rs, x_rs = ours(binary, robot, actions)
+    r_rs, x_rs = ours(binary, robot, actions, mujoco_contacts)
     assert r_rs.shape[1] == r_mj.shape[1] and n_act == len(actions[0])
 
     chaos = onset(x_mj, [t for _, t in perturbed])
@@ -349,6 +351,93 @@ def compare(robot, prog, desc, mj, binary, copies, eps):
     }
 
 
+# ---------------------------------------------------------------- energy check (--energy)
+
+
+def burst_actions(n_act, steps, seed):
+    """Bursts of 10 uniform random actions, each followed by 40 zero actions (as envs/tests/invariants.rs)."""
+    rng = np.random.default_rng(seed)
+    return [list(rng.uniform(-1.0, 1.0, n_act)) if k % 50 < 10 else [0.0] * n_act for k in range(steps)]
+
+
+def largest_unpaid(episodes):
+    """Largest rise of E − W (mechanical energy minus motor work) within an episode, over its steps."""
+    worst = 0.0
+    for balances in episodes:
+        floor = math.inf
+        for b in balances:
+            floor = min(floor, b)
+            worst = max(worst, b - floor)
+    return worst
+
+
+def mujoco_balances(mj, actions):
+    """E − W after each control step of MuJoCo's robot, episodes reset on termination and at the horizon."""
+    import copy
+
+    m, mujoco = mj.model, mj.mujoco
+    m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    scale = np.array(mj.cfg["scale"])
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    episodes, k = [], 0
+    while k < len(actions):
+        d = mujoco.MjData(m)
+        d.qpos[:] = m.qpos0
+        mujoco.mj_forward(m, d)
+        work, balances = 0.0, []
+        for _ in range(HORIZON):
+            if k >= len(actions):
+                break
+            d.ctrl[:] = np.clip(np.clip(np.array(actions[k]), -1.0, 1.0) * scale, lo, hi)
+            k += 1
+            for _ in range(mj.cfg["skip"]):
+                q0 = d.qpos.copy()
+                mujoco.mj_step(m, d)
+                # qfrc_actuator of this step (constant ctrl) times the step's displacement; the planar
+                # models' qpos and qvel have the same layout.
+                work += float(d.qfrc_actuator @ (d.qpos - q0))
+            probe = copy.copy(d)
+            mujoco.mj_forward(m, probe)
+            balances.append(float(probe.energy[0] + probe.energy[1]) - work)
+            if mj.cfg["done"](d.qpos):
+                break
+        episodes.append(balances)
+    return episodes
+
+
+def our_balances(binary, robot, actions, mujoco_contacts):
+    """The same for ours, one `agreement` run per episode."""
+    episodes, k = [], 0
+    extra = ["--mujoco-contacts"] if mujoco_contacts else []
+    while k < len(actions):
+        chunk = actions[k:k + HORIZON]
+        text = "\n".join(" ".join(repr(float(a)) for a in row) for row in chunk) + "\n"
+        p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
+        rows = [json.loads(line) for line in p.stdout.splitlines()]
+        episodes.append([r["e"][0] + r["e"][1] - r["e"][2] for r in rows])
+        k += len(rows)
+    return episodes
+
+
+def energy_check(binary, robots, steps, seed):
+    print(f"Largest unpaid energy gain (J) within an episode, {steps} control steps of random bursts "
+          f"(10 uniform actions, 40 zero), seed {seed}, deterministic resets")
+    print()
+    print("| robot | MuJoCo | ours, rapier's contacts | ours, MuJoCo's soft contacts |")
+    print("| --- | --- | --- | --- |")
+    for robot in robots:
+        if robot not in ("hopper", "walker2d", "halfcheetah"):
+            continue
+        mj = Mj(robot)
+        actions = burst_actions(mj.model.nu, steps, seed)
+        cells = [largest_unpaid(mujoco_balances(mj, actions))]
+        for contacts in (False, True):
+            cells.append(largest_unpaid(our_balances(binary, robot, actions, contacts)))
+        print(f"| {robot} | " + " | ".join(f"{c:.3g}" for c in cells) + " |")
+
+
 def fmt_range(lo, hi, digits=1):
     if abs(hi - lo) < 0.5 * 10 ** (-digits):
         return ""
@@ -384,6 +473,12 @@ def main():
     ap.add_argument("--copies", type=int, default=5)
     ap.add_argument("--eps", type=float, default=1e-6)
     ap.add_argument("--json", help="also write every row to this JSON file")
+    ap.add_argument("--mujoco-contacts", action="store_true",
+                    help="our planar robots with MuJoCo's soft contact model (PlanarEnv::set_mujoco_contacts)")
+    ap.add_argument("--energy", action="store_true",
+                    help="instead of the agreement table: the largest energy gain not done by the motors, "
+                         "MuJoCo against ours with both contact models (robots with contacts)")
+    ap.add_argument("--energy-steps", type=int, default=5000)
     args = ap.parse_args()
     binary = os.path.abspath(args.agreement)
     json_path = os.path.abspath(args.json) if args.json else None
@@ -400,12 +495,17 @@ def main():
         return 2
     # MuJoCo writes MUJOCO_LOG.TXT into the working directory on model warnings; keep it out of the repo.
     os.chdir(tempfile.gettempdir())
+    if args.energy:
+        energy_check(binary, robots, args.energy_steps, 1)
+        return 0
     rows = []
     for robot in robots:
         mj = Mj(robot)
         for name, desc, prog in programs(robot, mj.model.nu):
-            rows.append(compare(robot, prog, (name, desc), mj, binary, args.copies, args.eps))
-    print(f"MuJoCo {mujoco.__version__}; PGMORL XMLs; horizon {HORIZON}; {args.copies} copies at ±{args.eps:g}")
+            rows.append(compare(robot, prog, (name, desc), mj, binary, args.copies, args.eps, args.mujoco_contacts))
+    contacts = "MuJoCo's soft contacts" if args.mujoco_contacts else "rapier's contacts"
+    print(f"MuJoCo {mujoco.__version__}; PGMORL XMLs; horizon {HORIZON}; {args.copies} copies at ±{args.eps:g}; "
+          f"ours with {contacts}")
     print()
     print_table(rows)
     n_pass = sum(r["pass"] for r in rows)

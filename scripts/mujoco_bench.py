@@ -62,9 +62,9 @@ def mujoco_steps_per_s(env_id, seconds):
     return steps / elapsed, float(env.unwrapped.dt)
 
 
-def rust_row(envbench, name, seconds):
+def rust_row(envbench, name, seconds, extra=()):
     out = subprocess.run(
-        [envbench, "--only", name, "--seconds", str(seconds), "--json"],
+        [envbench, "--only", name, "--seconds", str(seconds), "--json", *extra],
         check=True,
         capture_output=True,
         text=True,
@@ -80,6 +80,9 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--baseline", help="a second envbench binary measured in the same rounds")
     ap.add_argument("--json", help="also write the table to this JSON file")
+    ap.add_argument("--envbench-arg", action="append", default=[],
+                    help="an extra argument for --envbench (not the baseline), e.g. --envbench-arg=--mujoco-contacts")
+    ap.add_argument("--only", help="comma-separated Rust env names (default: all pairs)")
     args = ap.parse_args()
     args.envbench = os.path.abspath(args.envbench)
     baseline = os.path.abspath(args.baseline) if args.baseline else None
@@ -88,12 +91,15 @@ def main():
     os.chdir(tempfile.gettempdir())
 
     table = []
+    only = set(args.only.split(",")) if args.only else None
     for name, env_id in PAIRS:
+        if only and name not in only:
+            continue
         best_mj, best_rs, best_base, mj_dt, rs_row = 0.0, 0.0, 0.0, None, None
         for _ in range(args.repeats):
             sps, mj_dt = mujoco_steps_per_s(env_id, args.seconds)
             best_mj = max(best_mj, sps)
-            rs_row = rust_row(args.envbench, name, args.seconds)
+            rs_row = rust_row(args.envbench, name, args.seconds, args.envbench_arg)
             if not rs_row.get("available"):
                 break
             best_rs = max(best_rs, rs_row["steps_per_s"])

@@ -7,7 +7,7 @@
 //! without torque it drifted 2.7 cm and turned 7.4° over steps 20–500, and held against its limits it
 //! gained up to 1.5 J that no motor supplied.
 
-use pgmorl_envs::{Energy, MoEnv, Step, make};
+use pgmorl_envs::{Energy, MoEnv, PlanarEnv, Step, make};
 
 /// A tiny xorshift generator so the tests need no dependency.
 struct Rng(u64);
@@ -136,7 +136,11 @@ fn constant_action_ant_comes_to_rest() {
 /// and returns the largest energy gain not paid for by the motors: over every stretch `s..t` of an
 /// episode (from its step `skip` on), `ΔE − ΔW` where `E` is the mechanical energy and `W` the motor work.
 fn unpaid_energy(name: &str, steps: usize, skip: usize, seed: u64) -> f64 {
-    let mut e = env(name);
+    unpaid_energy_of(env(name), steps, skip, seed)
+}
+
+/// [`unpaid_energy`] of a given environment.
+fn unpaid_energy_of(mut e: Box<dyn MoEnv>, steps: usize, skip: usize, seed: u64) -> f64 {
     let n = e.spec().act_dim;
     let mut rng = Rng(seed);
     e.reset(0);
@@ -200,5 +204,64 @@ fn no_energy_from_contacts_or_limits() {
         let worst = unpaid_energy(name, 5_000, skip, 0x9E37_79B9_7F4A_7C15);
         println!("{name}: largest unpaid energy gain {worst:.2e} J over 5000 steps");
         assert!(worst < bound, "{name}: gained {worst} J not done by the motors");
+    }
+}
+
+/// A planar robot with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`), reset
+/// deterministically.
+fn mujoco_contacts(name: &str) -> PlanarEnv {
+    let mut e = match PlanarEnv::new(name) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    };
+    e.set_reset_noise(0.0, 0.0);
+    e.set_mujoco_contacts(true);
+    e.reset(0);
+    e
+}
+
+#[test]
+fn mujoco_contacts_gain_no_energy() {
+    // A soft contact is a spring: a landing foot stores elastic energy in its penetration, which
+    // `MoEnv::energy` does not count, and gives it back as it rises, so `E − W` rises by up to that
+    // energy. MuJoCo does the same: `scripts/agreement.py --energy` (this test's programme, numpy's
+    // random actions) measures 1.75 J (Hopper), 2.21 J (Walker2d), 2.5e-5 J (HalfCheetah) for MuJoCo
+    // and 3.78, 4.28, 0.53 J for ours. Measured here (other random actions): 3.78, 2.04, 0.90 J. The
+    // bounds (about twice that) catch a contact that pumps energy, which grows without bound.
+    for (name, bound) in [("hopper", 8.0), ("walker2d", 6.0), ("halfcheetah", 2.0)] {
+        let worst = unpaid_energy_of(Box::new(mujoco_contacts(name)), 5_000, 0, 0x9E37_79B9_7F4A_7C15);
+        println!("{name}, MuJoCo contacts: largest unpaid energy gain {worst:.2e} J over 5000 steps");
+        assert!(worst < bound, "{name} (MuJoCo contacts): gained {worst} J not done by the motors");
+    }
+}
+
+#[test]
+fn mujoco_contacts_halfcheetah_comes_to_rest() {
+    // Zero action: MuJoCo's HalfCheetah settles on its soft contacts and stays (x −0.01 m at step 500,
+    // the agreement suite's `still`); so must ours: measured 0 m and 2.3e-11 J over steps 200–500, and
+    // 1.3e-5 m, 8.1e-9 J under a constant 0.25. Under larger constant actions MuJoCo's soft friction
+    // yields in proportion to its load and the robot creeps, in MuJoCo as here (suite: `half` 0.52 m
+    // and `limit` −0.12 m in 500 steps in MuJoCo, 0.66 and −0.22 m here; those rows of the suite are
+    // checked in `tests/planar.rs`), so they are not at rest and not tested here.
+    for a in [0.0f32, 0.25] {
+        let mut e = mujoco_contacts("halfcheetah");
+        let n = e.spec().act_dim;
+        let (mut x0, mut ke) = (None, 0.0f64);
+        let mut x = 0.0f64;
+        for t in 1..=500 {
+            step(&mut e, &vec![a; n]);
+            if t >= 200 {
+                let q = e.qpos();
+                x = f64::from(q[0]);
+                x0.get_or_insert(x);
+                ke = ke.max(energy(&e).kinetic);
+            }
+        }
+        let drift = (x - x0.unwrap_or(x)).abs();
+        println!(
+            "halfcheetah, MuJoCo contacts, action {a}: steps 200–500 drift {drift:.2e} m, kinetic energy ≤ {ke:.2e} J"
+        );
+        assert!(drift < 1e-3, "action {a}: drifted {drift} m over steps 200–500");
+        assert!(ke < 1e-6, "action {a}: kinetic energy {ke} J after step 200");
     }
 }

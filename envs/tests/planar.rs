@@ -366,7 +366,7 @@ fn agrees_with_mujoco_on_scripted_rollouts() {
 #[test]
 fn agrees_with_the_mujoco_agreement_suite() {
     // (env, program, MuJoCo's episode length, MuJoCo's objective sums)
-    let cases: [(&str, &str, usize, [f32; 2]); 8] = [
+    let cases = [
         ("hopper", "-half", 16, [-31.56, 25.99]),
         ("walker2d", "sine", 50, [-2.54, 154.0]),
         ("walker2d", "-half", 13, [-4.5, 45.5]),
@@ -376,9 +376,36 @@ fn agrees_with_the_mujoco_agreement_suite() {
         ("swimmer", "half", 500, [15.03, 112.5]),
         ("swimmer", "limit", 500, [-18.91, 0.0]),
     ];
-    for (name, program, want_len, want) in cases {
+    check_agreement(&cases, false);
+}
+
+/// The same with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`): the suite's PASS rows
+/// of `scripts/agreement.py --mujoco-contacts` among the non-chaotic cases of the robots with contacts
+/// (10, against 5 with rapier's contacts; `envs/README.md`).
+#[test]
+fn agrees_with_the_mujoco_agreement_suite_with_mujoco_contacts() {
+    let cases = [
+        ("hopper", "sine", 15, [8.83, 10.34]),
+        ("hopper", "half", 15, [49.2, 14.71]),
+        ("hopper", "kick", 9, [-13.86, 15.21]),
+        ("hopper", "-half", 16, [-31.56, 25.99]),
+        ("walker2d", "still", 229, [206.69, 1145.0]),
+        ("walker2d", "sine", 50, [-2.54, 154.0]),
+        ("walker2d", "-half", 13, [-4.5, 45.5]),
+        ("halfcheetah", "still", 500, [499.75, 2500.0]),
+        ("halfcheetah", "half", 500, [510.49, 1750.0]),
+        ("halfcheetah", "limit", 500, [497.67, -500.0]),
+    ];
+    check_agreement(&cases, true);
+}
+
+/// Runs each (env, program, MuJoCo's episode length, MuJoCo's objective sums) case from the
+/// deterministic reset and checks it by the suite's rule for non-chaotic cases.
+fn check_agreement(cases: &[(&str, &str, usize, [f32; 2])], mujoco_contacts: bool) {
+    for &(name, program, want_len, want) in cases {
         let mut e = env(name);
         e.set_reset_noise(0.0, 0.0);
+        e.set_mujoco_contacts(mujoco_contacts);
         e.reset(0);
         let (n_act, dt) = (e.spec().act_dim, f64::from(e.spec().control_dt));
         let action = |k: usize| -> Vec<f32> {
@@ -393,6 +420,7 @@ fn agrees_with_the_mujoco_agreement_suite() {
                         (0.8 * (phase + j as f64 * std::f64::consts::FRAC_PI_2).sin()) as f32
                     })
                     .collect(),
+                "kick" => vec![0.0, 0.0, -1.0],
                 "limit" if name == "halfcheetah" => vec![-1.0; n_act],
                 "limit" => vec![1.0, -1.0],
                 _ => unreachable!("no program {program}"),
@@ -410,12 +438,15 @@ fn agrees_with_the_mujoco_agreement_suite() {
             }
         }
         let len_tol = 0.1 * want_len as f32;
-        assert!((n as f32 - want_len as f32).abs() <= len_tol, "{name} {program}: {n} steps, MuJoCo {want_len}");
+        assert!(
+            (n as f32 - want_len as f32).abs() <= len_tol,
+            "{name} {program} (MuJoCo contacts: {mujoco_contacts}): {n} steps, MuJoCo {want_len}"
+        );
         for i in 0..2 {
             let tol = (0.1 * want[i].abs()).max(0.01 * want_len as f32);
             assert!(
                 (sums[i] - want[i]).abs() <= tol,
-                "{name} {program}: objective {i} sums to {}, MuJoCo {}",
+                "{name} {program} (MuJoCo contacts: {mujoco_contacts}): objective {i} sums to {}, MuJoCo {}",
                 sums[i],
                 want[i]
             );

@@ -2,26 +2,28 @@
 //! the episode as JSON lines, for `scripts/agreement.py` (the agreement suite against MuJoCo, issue 12).
 //!
 //! ```text
-//! agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through]  < actions
+//! agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] [--mujoco-contacts] < actions
 //! ```
 //!
 //! `actions`: one control step per line, the action's components (normalised, in `[-1, 1]`; clipped
 //! like every action) separated by spaces or commas. The episode ends at the environment's termination,
 //! at its horizon (or `--horizon N`, if smaller) or at the end of the input. Each step prints
-//! `{"t":1,"r":[...],"term":false,"pos":[...]}`: the objectives of the step, whether the termination
-//! rule fired, and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
+//! `{"t":1,"r":[...],"term":false,"pos":[...],"e":[...]}`: the objectives of the step, whether the
+//! termination rule fired, the energy (`MoEnv::energy`: kinetic, potential, motor work since the reset)
+//! and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
 //! hinges), the torso origin `[x, y, z]` for the Ant (x and y recovered from the speed objectives,
 //! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation). `--reset-noise P` (planar robots only)
 //! starts from `qpos` perturbed by U(±P) instead, drawn from `--seed S` (default 0), for our own
 //! sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
-//! HalfCheetah, for instance). Bad arguments or input: one error line on stderr and exit status 2.
+//! HalfCheetah, for instance). `--mujoco-contacts` (planar robots only) simulates the contacts with
+//! MuJoCo's soft model (`PlanarEnv::set_mujoco_contacts`). Bad arguments or input: one error line on stderr and exit status 2.
 
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
 
 use pgmorl_envs::{MoEnv, PlanarEnv, make};
 
-const USAGE: &str = "usage: agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] < actions (one step per line, components separated by spaces)";
+const USAGE: &str = "usage: agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] [--mujoco-contacts] < actions (one step per line, components separated by spaces)";
 
 struct Args {
     env: String,
@@ -29,6 +31,7 @@ struct Args {
     noise: f32,
     seed: u64,
     through: bool,
+    mujoco_contacts: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -37,6 +40,7 @@ fn parse_args() -> Result<Args, String> {
     let mut noise = 0.0f32;
     let mut seed = 0u64;
     let mut through = false;
+    let mut mujoco_contacts = false;
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -58,10 +62,18 @@ fn parse_args() -> Result<Args, String> {
                 seed = v.parse::<u64>().map_err(|_| format!("--seed: not an integer: {v:?}"))?;
             }
             "--through" => through = true,
+            "--mujoco-contacts" => mujoco_contacts = true,
             other => return Err(format!("unknown argument {other:?}; {USAGE}")),
         }
     }
-    Ok(Args { env: env.ok_or_else(|| format!("--env is required; {USAGE}"))?, horizon, noise, seed, through })
+    Ok(Args {
+        env: env.ok_or_else(|| format!("--env is required; {USAGE}"))?,
+        horizon,
+        noise,
+        seed,
+        through,
+        mujoco_contacts,
+    })
 }
 
 /// The environment being driven: planar robots expose `qpos`, the Ant is read through its objectives.
@@ -80,6 +92,7 @@ fn run(args: &Args) -> Result<(), String> {
     let mut driven = match PlanarEnv::new(&args.env) {
         Ok(mut e) => {
             e.set_reset_noise(args.noise, 0.0);
+            e.set_mujoco_contacts(args.mujoco_contacts);
             e.reset(args.seed);
             Driven::Planar(Box::new(e))
         }
@@ -90,6 +103,9 @@ fn run(args: &Args) -> Result<(), String> {
             }
             if args.noise != 0.0 {
                 return Err("--reset-noise is for the planar robots only".to_owned());
+            }
+            if args.mujoco_contacts {
+                return Err("--mujoco-contacts is for the planar robots only".to_owned());
             }
             // PGMORL's Ant resets deterministically; so does ours (the seed is unused).
             env.set_deterministic_reset();
@@ -135,13 +151,19 @@ fn run(args: &Args) -> Result<(), String> {
                 (s, vec![xy[0], xy[1], z])
             }
         };
+        let energy = match &driven {
+            Driven::Planar(e) => e.energy(),
+            Driven::Other { env, .. } => env.energy(),
+        };
+        let energy = energy.map_or(vec![f64::NAN; 3], |e| vec![e.kinetic, e.potential, e.actuator_work]);
         writeln!(
             out,
-            "{{\"t\":{},\"r\":{},\"term\":{},\"pos\":{}}}",
+            "{{\"t\":{},\"r\":{},\"term\":{},\"pos\":{},\"e\":{}}}",
             t + 1,
             json_floats(step.rewards.iter().map(|&r| f64::from(r))),
             step.terminated,
-            json_floats(pos)
+            json_floats(pos),
+            json_floats(energy)
         )
         .map_err(|e| format!("writing: {e}"))?;
         if step.terminated && !args.through {

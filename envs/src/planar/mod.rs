@@ -144,6 +144,16 @@ impl PlanarEnv {
         self.noise.1 = vel.abs();
     }
 
+    /// Simulates the robot–floor contacts with MuJoCo's soft contact model (the XML's `solref`,
+    /// `solimp`, `margin`, `condim 3` pyramidal friction; the vendored rapier's
+    /// `IntegrationParameters::mujoco_contacts`) instead of rapier's: the agreement suite's rows
+    /// then match MuJoCo far more closely (`envs/README.md`). Off by default until the trained
+    /// artifacts are regenerated with it. Takes effect at the next [`MoEnv::reset`]; no effect on
+    /// the Swimmer (no contacts).
+    pub fn set_mujoco_contacts(&mut self, on: bool) {
+        self.model.mujoco_contacts = on;
+    }
+
     /// MuJoCo-style generalized positions (`qpos`): root x, root z, root pitch, hinge angles.
     pub fn qpos(&self) -> Vec<f32> {
         self.sim.qpos()

@@ -5,6 +5,7 @@
 //! rest pose (all body rotations zero), which is how the Hopper and Walker2d XMLs are written
 //! (`coordinate="global"`); HalfCheetah and Swimmer positions were accumulated from their local XMLs.
 
+use rapier2d::dynamics::MujocoContacts;
 use std::f32::consts::PI;
 
 /// A capsule geom between two points with a radius (rest world coordinates).
@@ -80,6 +81,12 @@ pub(crate) struct Model {
     /// Reduced-coordinate (multibody) joints; `false` uses impulse joints.
     pub multibody: bool,
     pub fluid: Option<Fluid>,
+    /// MuJoCo's soft contact parameters of the robot–floor contacts (`solref`, `solimp`, `margin`
+    /// of the XML after MuJoCo's combination of the two geoms, and the feet's `body_invweight0`),
+    /// `None` for a robot without contacts.
+    pub contacts: Option<MujocoContacts>,
+    /// Simulate the contacts with `contacts` (MuJoCo's soft model) instead of rapier's.
+    pub mujoco_contacts: bool,
 }
 
 /// Mass, centre of mass and inertia about the hinge axis of one body.
@@ -213,6 +220,16 @@ pub(crate) fn hopper() -> Model {
         // The floor geom has MuJoCo's default friction 1; contacts take the max of the two geoms.
         floor_friction: Some(1.0),
         multibody: true,
+        // Every geom, the floor included, has the default class's solref .02 1, solimp .8 .8 .01
+        // and margin 0.001.
+        contacts: Some(MujocoContacts {
+            timeconst: 0.02,
+            dampratio: 1.0,
+            solimp: [0.8, 0.8, 0.01, 0.5, 2.0],
+            margin: 0.001,
+            invweight: 0.067,
+        }),
+        mujoco_contacts: false,
         fluid: None,
     }
 }
@@ -273,6 +290,15 @@ pub(crate) fn walker2d() -> Model {
         gravity: true,
         floor_friction: Some(0.7),
         multibody: true,
+        // MuJoCo's defaults: solref .02 1, solimp .9 .95 .001 .5 2, margin 0.
+        contacts: Some(MujocoContacts {
+            timeconst: 0.02,
+            dampratio: 1.0,
+            solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
+            margin: 0.0,
+            invweight: 0.092,
+        }),
+        mujoco_contacts: false,
         fluid: None,
     }
 }
@@ -360,6 +386,16 @@ pub(crate) fn halfcheetah() -> Model {
         gravity: true,
         floor_friction: Some(0.4),
         multibody: true,
+        // The default class (floor included): solref .02 1, solimp 0 .8 .01; τ = 0.02 is also
+        // MuJoCo's floor of 2·timestep.
+        contacts: Some(MujocoContacts {
+            timeconst: 0.02,
+            dampratio: 1.0,
+            solimp: [0.0, 0.8, 0.01, 0.5, 2.0],
+            margin: 0.0,
+            invweight: 0.255,
+        }),
+        mujoco_contacts: false,
         fluid: None,
     }
 }
@@ -410,6 +446,8 @@ pub(crate) fn swimmer() -> Model {
         floor_friction: None,
         multibody: false,
         fluid: Some(Fluid { density: 4000.0, viscosity: 0.1 }),
+        contacts: None,
+        mujoco_contacts: false,
     }
 }
 

@@ -124,6 +124,9 @@ impl Sim {
         // bang-bang, 100k steps: max depth 0.12–0.13 m without, 0.13–0.17 m with; 0.6 % of steps
         // deeper than 4 cm either way) and cost 4 % of a HalfCheetah step.
         world.integration_parameters.max_ccd_substeps = 0;
+        if model.mujoco_contacts {
+            world.integration_parameters.mujoco_contacts = model.contacts;
+        }
         let robot_groups = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
         if let Some(friction) = model.floor_friction {
             let floor = world.insert_body(RigidBodyBuilder::fixed());

@@ -55,7 +55,11 @@ pub struct Step {
 #[non_exhaustive]
 pub enum EnvError {
     /// No environment has this name.
-    #[error("unknown environment {name:?}; valid names are: {}", NAMES.join(", "))]
+    #[error(
+        "unknown environment {name:?}; valid names are: {}, and with MuJoCo's soft contacts: {}",
+        NAMES.join(", "),
+        MUJOCO_CONTACT_NAMES.join(", ")
+    )]
     UnknownEnv {
         /// The name that was asked for.
         name: String,
@@ -130,6 +134,16 @@ impl Energy {
 /// Names accepted by [`make`].
 pub const NAMES: &[&str] = &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "swimmer", "ant", "humanoid"];
 
+/// The planar robots with contacts, simulated with MuJoCo's soft contact model instead of rapier's
+/// (`PlanarEnv::set_mujoco_contacts`; `envs/README.md`, "Validation against MuJoCo"). [`make`] builds
+/// them too; they are not in [`NAMES`], whose robots keep the physics of the committed results.
+pub const MUJOCO_CONTACT_NAMES: &[&str] = &[
+    "hopper-mujoco-contacts",
+    "hopper-3obj-mujoco-contacts",
+    "halfcheetah-mujoco-contacts",
+    "walker2d-mujoco-contacts",
+];
+
 /// Builds an environment from its registry name (see [`NAMES`]).
 pub fn make(name: &str) -> Result<Box<dyn MoEnv>, EnvError> {
     planar::make(name).or_else(|| spatial::make(name)).ok_or_else(|| EnvError::UnknownEnv { name: name.to_owned() })
@@ -151,5 +165,5 @@ pub fn check_action(spec: &EnvSpec, action: &[f32]) -> Result<Vec<f32>, EnvError
 }
 
 pub use batch::{AutoStep, BatchEnv, episode_seed};
-pub use planar::{Capsule, PlanarEnv, PlanarKind};
+pub use planar::{Capsule, MUJOCO_CONTACTS_SUFFIX, PlanarEnv, PlanarKind};
 pub use render::{Frame, Image, RenderOptions, render, trajectory_svg, write_png_frames};

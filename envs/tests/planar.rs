@@ -453,3 +453,42 @@ fn check_agreement(cases: &[(&str, &str, usize, [f32; 2])], mujoco_contacts: boo
         }
     }
 }
+
+/// The `-mujoco-contacts` registry names build their robot with MuJoCo's soft contacts: the same
+/// dimensions and objectives, the name in the spec, the trajectory of `set_mujoco_contacts(true)` and
+/// not that of rapier's contacts; the Swimmer (no contacts) has no such name.
+#[test]
+fn mujoco_contact_names_build_the_soft_contact_robots() {
+    for (&soft, base) in
+        pgmorl_envs::MUJOCO_CONTACT_NAMES.iter().zip(["hopper", "hopper-3obj", "halfcheetah", "walker2d"])
+    {
+        let Ok(mut a) = make(soft) else { panic!("{soft} does not build") };
+        assert_eq!(a.spec().name, soft);
+        let mut b = env(base);
+        b.set_mujoco_contacts(true);
+        assert_eq!(b.spec().name, soft, "set_mujoco_contacts names the physics");
+        let mut c = env(base);
+        assert_eq!((a.spec().obs_dim, a.spec().act_dim), (c.spec().obs_dim, c.spec().act_dim));
+        assert_eq!(a.spec().objective_names, c.spec().objective_names);
+        let (mut same, mut differs) = (true, false);
+        a.reset(3);
+        b.reset(3);
+        c.reset(3);
+        let n = a.spec().act_dim;
+        for k in 0..60 {
+            let u: Vec<f32> = (0..n).map(|j| (0.3 * k as f32 + j as f32).sin()).collect();
+            let (sa, sb, sc) = (a.step(&u).unwrap(), b.step(&u).unwrap(), c.step(&u).unwrap());
+            same &= sa.obs == sb.obs && sa.rewards == sb.rewards;
+            differs |= sa.obs != sc.obs;
+            if sa.terminated || sb.terminated || sc.terminated {
+                break;
+            }
+        }
+        assert!(same, "{soft}: not the trajectory of {base} with set_mujoco_contacts(true)");
+        assert!(differs, "{soft}: the same trajectory as {base} with rapier's contacts");
+        b.set_mujoco_contacts(false);
+        assert_eq!(b.spec().name, base);
+    }
+    let Err(e) = make("swimmer-mujoco-contacts") else { panic!("the Swimmer has no contacts to soften") };
+    assert!(e.to_string().contains("hopper-mujoco-contacts"), "{e}");
+}

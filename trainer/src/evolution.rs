@@ -137,8 +137,9 @@ impl TrainConfig {
             // stand (EXPERIMENTS.md, "Why PGMORL's selection concentrates").
             tie_break: select::TieBreak::Nearest,
         };
-        // `num-env-steps` of the reference scripts (per task).
-        let per_task: u64 = match env {
+        // `num-env-steps` of the reference scripts (per task); a robot with MuJoCo's soft contacts
+        // (`hopper-mujoco-contacts`, …) gets its robot's settings.
+        let per_task: u64 = match env.strip_suffix(pgmorl_envs::MUJOCO_CONTACTS_SUFFIX).unwrap_or(env) {
             "halfcheetah" | "walker2d" => {
                 (c.warmup_iterations, c.task_iterations) = (80, 20);
                 5_000_000

@@ -125,7 +125,7 @@ enum Command {
     },
     /// Train one policy for one weight with MOPG (multi-objective PPO).
     Mopg {
-        /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
+        /// Environment name (see `pgmorl_envs::NAMES`; `pgmorl_envs::MUJOCO_CONTACT_NAMES` for the planar robots with MuJoCo's soft contacts, e.g. hopper-mujoco-contacts; `point-mass` for the test problem).
         #[arg(long)]
         env: String,
         /// Weight ω, comma-separated, one component per objective (normalised to sum 1).
@@ -512,6 +512,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                     file.display()
                 );
             }
+            verify_cli::warn_other_env(&file, rt.file().env(), &env);
             if let Some(w) = &weight {
                 let w = Weight::parse(w).with_context(|| format!("--weight {w}"))?;
                 rt.set_preference(w.as_slice()).map_err(|e| anyhow::anyhow!("--weight: {e:?}"))?;

@@ -17,7 +17,7 @@ use crate::{make_env, usage};
 /// The command line of `pgmorl train`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Environment name (see `pgmorl_envs::NAMES`, or `point-mass` for the test problem).
+    /// Environment name (see `pgmorl_envs::NAMES`; `pgmorl_envs::MUJOCO_CONTACT_NAMES` for the planar robots with MuJoCo's soft contacts, e.g. hopper-mujoco-contacts; `point-mass` for the test problem).
     #[arg(long, required_unless_present_any = ["resume", "from_warmup"])]
     pub env: Option<String>,
     /// Task selection: pgmorl, ra, pfa (2 objectives), moead or random.

@@ -94,6 +94,7 @@ pub fn run(args: Args) -> Result<()> {
             args.env
         )));
     }
+    warn_other_env(&args.file, file.env(), &args.env);
     let deterministic = args.deterministic_reset;
     let maker = crate::export_cli::env_maker(&args.env, deterministic)?;
     let mut env = maker()?;
@@ -215,6 +216,19 @@ pub fn run(args: Args) -> Result<()> {
 
 /// A policy step: observation → action.
 type Act<'a> = dyn FnMut(&[f32], &mut [f32]) -> Result<()> + 'a;
+
+/// Says on stderr when a family file is run on another environment than the one it was exported
+/// from (for instance `hopper` and `hopper-mujoco-contacts`: the same robot, other contact physics).
+/// That is allowed (a policy's transfer is worth measuring) but its predictions are the other's.
+pub(crate) fn warn_other_env(path: &std::path::Path, file_env: &str, env: &str) {
+    if file_env != env {
+        eprintln!(
+            "warning: {} was exported from a run on {file_env}; --env {env} is another environment, so \
+             the file's predictions are {file_env}'s",
+            path.display()
+        );
+    }
+}
 
 /// Mean returns of `k` episodes of `act` in `env`, episode `e` reset with `mopg::eval_seed(seed, e)`.
 fn episodes(env: &mut dyn MoEnv, act: &mut Act<'_>, k: usize, seed: u64) -> Result<Vec<f64>> {

@@ -359,6 +359,12 @@ fn budget_and_configuration_errors_are_clear() {
     assert_eq!((h3.num_tasks, h3.warmup_weights(3).len(), h3.sparsity_weight), (15, 15, 1e6));
     assert_eq!(TrainConfig::for_env("swimmer").budget, 6 * 244 * 8192);
     assert_eq!(TrainConfig::for_env("humanoid").budget, 6 * 1220 * 16384);
+    // A robot with MuJoCo's soft contacts has its robot's settings.
+    let soft = TrainConfig::for_env("hopper-3obj-mujoco-contacts");
+    assert_eq!((soft.num_tasks, soft.sparsity_weight, soft.budget), (h3.num_tasks, h3.sparsity_weight, h3.budget));
+    let cheetah = TrainConfig::for_env("halfcheetah");
+    let soft = TrainConfig::for_env("halfcheetah-mujoco-contacts");
+    assert_eq!((soft.warmup_iterations, soft.budget), (cheetah.warmup_iterations, cheetah.budget));
 }
 
 #[test]

@@ -26,6 +26,11 @@ pub enum PlanarKind {
     Swimmer,
 }
 
+/// The suffix of the registry names whose robots use MuJoCo's soft contact model
+/// ([`PlanarEnv::set_mujoco_contacts`]): `hopper-mujoco-contacts` and so on (see
+/// [`crate::MUJOCO_CONTACT_NAMES`]).
+pub const MUJOCO_CONTACTS_SUFFIX: &str = "-mujoco-contacts";
+
 impl PlanarKind {
     /// The kind registered under `name`, if it is a planar robot.
     pub fn from_name(name: &str) -> Option<Self> {
@@ -54,6 +59,17 @@ impl PlanarKind {
             Self::Hopper | Self::Hopper3 | Self::Walker2d => (5e-3, 5e-3, false),
             Self::HalfCheetah => (0.1, 0.1, true),
             Self::Swimmer => (0.1, 0.1, false),
+        }
+    }
+
+    /// The registry name of this robot with MuJoCo's soft contacts, if it has contacts.
+    fn mujoco_contacts_name(self) -> Option<&'static str> {
+        match self {
+            Self::Hopper => Some("hopper-mujoco-contacts"),
+            Self::Hopper3 => Some("hopper-3obj-mujoco-contacts"),
+            Self::HalfCheetah => Some("halfcheetah-mujoco-contacts"),
+            Self::Walker2d => Some("walker2d-mujoco-contacts"),
+            Self::Swimmer => None,
         }
     }
 
@@ -111,10 +127,20 @@ impl std::fmt::Debug for PlanarEnv {
 
 impl PlanarEnv {
     /// Builds a planar environment by registry name (`"hopper"`, `"hopper-3obj"`, `"halfcheetah"`,
-    /// `"walker2d"`, `"swimmer"`), reset with seed 0.
+    /// `"walker2d"`, `"swimmer"`, or one of them but the Swimmer with [`MUJOCO_CONTACTS_SUFFIX`] for
+    /// MuJoCo's soft contacts), reset with seed 0.
     pub fn new(name: &str) -> Result<Self, EnvError> {
-        let kind = PlanarKind::from_name(name).ok_or_else(|| EnvError::UnknownEnv { name: name.to_owned() })?;
-        Ok(Self::from_kind(kind))
+        let unknown = || EnvError::UnknownEnv { name: name.to_owned() };
+        match name.strip_suffix(MUJOCO_CONTACTS_SUFFIX) {
+            Some(base) => {
+                let kind = PlanarKind::from_name(base).filter(|k| k.mujoco_contacts_name().is_some());
+                let mut env = Self::from_kind(kind.ok_or_else(unknown)?);
+                env.set_mujoco_contacts(true);
+                env.reset(0);
+                Ok(env)
+            }
+            None => Ok(Self::from_kind(PlanarKind::from_name(name).ok_or_else(unknown)?)),
+        }
     }
 
     /// Builds the environment of `kind`, reset with seed 0.
@@ -147,11 +173,16 @@ impl PlanarEnv {
     /// Simulates the robot–floor contacts with MuJoCo's soft contact model (the XML's `solref`,
     /// `solimp`, `margin`, `condim 3` pyramidal friction; the vendored rapier's
     /// `IntegrationParameters::mujoco_contacts`) instead of rapier's: the agreement suite's rows
-    /// then match MuJoCo far more closely (`envs/README.md`). Off by default until the trained
-    /// artifacts are regenerated with it. Takes effect at the next [`MoEnv::reset`]; no effect on
+    /// then match MuJoCo far more closely (`envs/README.md`). The registry names with
+    /// [`MUJOCO_CONTACTS_SUFFIX`] build robots with it on; `spec().name` follows the setting, so a
+    /// run records which physics it used. Takes effect at the next [`MoEnv::reset`]; no effect on
     /// the Swimmer (no contacts).
     pub fn set_mujoco_contacts(&mut self, on: bool) {
-        self.model.mujoco_contacts = on;
+        if let Some(soft) = self.kind.mujoco_contacts_name() {
+            self.model.mujoco_contacts = on;
+            let base = self.kind.spec(&self.model).name;
+            self.spec.name = if on { soft } else { base };
+        }
     }
 
     /// MuJoCo-style generalized positions (`qpos`): root x, root z, root pitch, hinge angles.
@@ -254,5 +285,5 @@ impl MoEnv for PlanarEnv {
 
 /// Builds a planar environment by registry name, or `None` when the name is not a planar robot.
 pub(crate) fn make(name: &str) -> Option<Box<dyn MoEnv>> {
-    PlanarKind::from_name(name).map(|k| Box::new(PlanarEnv::from_kind(k)) as Box<dyn MoEnv>)
+    PlanarEnv::new(name).ok().map(|e| Box::new(e) as Box<dyn MoEnv>)
 }

@@ -381,7 +381,7 @@ fn agrees_with_the_mujoco_agreement_suite() {
 
 /// The same with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`): the suite's PASS rows
 /// of `scripts/agreement.py --mujoco-contacts` among the non-chaotic cases of the robots with contacts
-/// (10, against 5 with rapier's contacts; `envs/README.md`).
+/// (10 of 12, against 6 with rapier's contacts; `envs/README.md`).
 #[test]
 fn agrees_with_the_mujoco_agreement_suite_with_mujoco_contacts() {
     let cases = [

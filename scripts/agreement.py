@@ -247,15 +247,19 @@ class Mj:
 # ---------------------------------------------------------------- our side
 
 
-def ours(binary, robot, actions, mujoco_contacts=False):
+def run_ours(binary, robot, actions, mujoco_contacts=False):
+    """One `agreement` run (one episode at most): its JSON line per step."""
     text = "\n".join(" ".join(repr(float(a)) for a in row) for row in actions) + "\n"
     extra = ["--mujoco-contacts"] if mujoco_contacts and robot != "ant" else []
     p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
+    return [json.loads(line) for line in p.stdout.splitlines()]
+
+
+def ours(binary, robot, actions, mujoco_contacts=False):
     rewards, torso = [], []
-    for line in p.stdout.splitlines():
-        row = json.loads(line)
+    for row in run_ours(binary, robot, actions, mujoco_contacts):
         rewards.append([math.nan if r is None else r for r in row["r"]])
         pos = [math.nan if v is None else v for v in row["pos"]]
         torso.append(pos if robot == "ant" else pos[:2])
@@ -408,14 +412,8 @@ def mujoco_balances(mj, actions):
 def our_balances(binary, robot, actions, mujoco_contacts):
     """The same for ours, one `agreement` run per episode."""
     episodes, k = [], 0
-    extra = ["--mujoco-contacts"] if mujoco_contacts else []
     while k < len(actions):
-        chunk = actions[k:k + HORIZON]
-        text = "\n".join(" ".join(repr(float(a)) for a in row) for row in chunk) + "\n"
-        p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
-        if p.returncode != 0:
-            raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
-        rows = [json.loads(line) for line in p.stdout.splitlines()]
+        rows = run_ours(binary, robot, actions[k:k + HORIZON], mujoco_contacts)
         episodes.append([r["e"][0] + r["e"][1] - r["e"][2] for r in rows])
         k += len(rows)
     return episodes

@@ -9,8 +9,9 @@ Setup (throwaway venv, never committed; nothing here needs the network once it e
 
 Options: `--agreement BIN` (default: $CARGO_TARGET_DIR/release/agreement or target/release/agreement),
 `--only ROBOT[,ROBOT]`, `--copies N` (perturbed MuJoCo copies, default 5), `--eps E` (their perturbation,
-default 1e-6), `--json FILE` (every row with its raw figures), `--mujoco-contacts` (our planar robots
-with MuJoCo's soft contact model, `PlanarEnv::set_mujoco_contacts`).
+default 1e-6), `--json FILE` (every row with its raw figures), `--rapier-contacts` (our planar robots
+with rapier's own contacts instead of MuJoCo's soft contact model, their default; the physics of the
+results committed before it became the default).
 
 What it does, per (robot, program):
 * MuJoCo: PGMORL's model (scripts/agreement-assets/, verbatim from mit-gfx/PGMORL; the Hopper's and
@@ -247,17 +248,17 @@ class Mj:
 # ---------------------------------------------------------------- our side
 
 
-def run_ours(binary, robot, actions, mujoco_contacts=False):
+def run_ours(binary, robot, actions, mujoco_contacts=True):
     """One `agreement` run (one episode at most): its JSON line per step."""
     text = "\n".join(" ".join(repr(float(a)) for a in row) for row in actions) + "\n"
-    extra = ["--mujoco-contacts"] if mujoco_contacts and robot != "ant" else []
+    extra = ["--rapier-contacts"] if not mujoco_contacts and robot != "ant" else []
     p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
     return [json.loads(line) for line in p.stdout.splitlines()]
 
 
-def ours(binary, robot, actions, mujoco_contacts=False):
+def ours(binary, robot, actions, mujoco_contacts=True):
     rewards, torso = [], []
     for row in run_ours(binary, robot, actions, mujoco_contacts):
         rewards.append([math.nan if r is None else r for r in row["r"]])
@@ -285,7 +286,7 @@ def sum_tol(mj_sum, spread, steps):
     return max(0.1 * abs(mj_sum), spread, 0.01 * steps)
 
 
-def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=False):
+def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True):
     n_act = mj.model.nu
     actions = [prog(k, mj.dt) for k in range(HORIZON)]
     r_mj, x_mj = mj.run(actions)
@@ -471,8 +472,9 @@ def main():
     ap.add_argument("--copies", type=int, default=5)
     ap.add_argument("--eps", type=float, default=1e-6)
     ap.add_argument("--json", help="also write every row to this JSON file")
-    ap.add_argument("--mujoco-contacts", action="store_true",
-                    help="our planar robots with MuJoCo's soft contact model (PlanarEnv::set_mujoco_contacts)")
+    ap.add_argument("--rapier-contacts", action="store_true",
+                    help="our planar robots with rapier's contacts instead of MuJoCo's soft contact model, "
+                         "the default (PlanarEnv::set_mujoco_contacts)")
     ap.add_argument("--energy", action="store_true",
                     help="instead of the agreement table: the largest energy gain not done by the motors, "
                          "MuJoCo against ours with both contact models (robots with contacts)")
@@ -500,8 +502,9 @@ def main():
     for robot in robots:
         mj = Mj(robot)
         for name, desc, prog in programs(robot, mj.model.nu):
-            rows.append(compare(robot, prog, (name, desc), mj, binary, args.copies, args.eps, args.mujoco_contacts))
-    contacts = "MuJoCo's soft contacts" if args.mujoco_contacts else "rapier's contacts"
+            rows.append(compare(robot, prog, (name, desc), mj, binary, args.copies, args.eps,
+                                not args.rapier_contacts))
+    contacts = "rapier's contacts" if args.rapier_contacts else "MuJoCo's soft contacts"
     print(f"MuJoCo {mujoco.__version__}; PGMORL XMLs; horizon {HORIZON}; {args.copies} copies at ±{args.eps:g}; "
           f"ours with {contacts}")
     print()

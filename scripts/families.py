@@ -21,6 +21,7 @@ Each run's files go to RUN/families-check/{none,lineage,task}.pgmf (and .json). 
 """
 
 import argparse
+import json
 import os
 import re
 import subprocess
@@ -48,7 +49,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+")
     p.add_argument("--pgmorl", default="target/release/pgmorl")
-    p.add_argument("--env", default=None, help="environment (default: read from each run's config.toml)")
+    p.add_argument("--env", default=None, help="environment (default: the run's, from its checkpoint.json)")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--deterministic-reset", action="store_true")
     p.add_argument("--noisy-reset", action="store_true",
@@ -62,8 +63,13 @@ def main():
     for run in args.runs:
         env = args.env
         if env is None:
-            with open(os.path.join(run, "config.toml")) as f:
-                env = re.search(r'^env\s*=\s*"([^"]+)"', f.read(), re.M).group(1)
+            with open(os.path.join(run, "checkpoint.json")) as f:
+                state = json.load(f)
+            env = state["env"]
+            # As `pgmorl` reads it (evolution::env_of_checkpoint): a run of the first checkpoint
+            # format on a planar robot with contacts ran with rapier's contacts.
+            if state.get("format") == "pgmorl-run-1" and env in ("hopper", "hopper-3obj", "halfcheetah", "walker2d"):
+                env += "-rapier-contacts"
         out = os.path.join(run, "families-check")
         os.makedirs(out, exist_ok=True)
         for mode in args.split.split(","):

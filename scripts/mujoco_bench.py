@@ -10,7 +10,9 @@ Setup (throwaway venv, never committed):
     /tmp/mjvenv/bin/python scripts/mujoco_bench.py --envbench target/release/envbench
 
 `--baseline OTHER_ENVBENCH` also measures a second build (e.g. before a change) in the same rounds, so
-that before/after ratios come from the same moment of a shared machine.
+that before/after ratios come from the same moment of a shared machine; `--envbench-arg` and
+`--baseline-arg` pass extra arguments to either (`--baseline target/release/envbench
+--baseline-arg=--rapier-contacts`: the planar robots' default, MuJoCo's soft contacts, beside rapier's).
 
 Both sides step with uniform random actions in [-1, 1] and reset on termination or truncation.
 MuJoCo's numbers include Gymnasium's Python step overhead, which is how RL code uses it.
@@ -81,7 +83,10 @@ def main():
     ap.add_argument("--baseline", help="a second envbench binary measured in the same rounds")
     ap.add_argument("--json", help="also write the table to this JSON file")
     ap.add_argument("--envbench-arg", action="append", default=[],
-                    help="an extra argument for --envbench (not the baseline), e.g. --envbench-arg=--mujoco-contacts")
+                    help="an extra argument for --envbench (not the baseline), e.g. --envbench-arg=--rapier-contacts")
+    ap.add_argument("--baseline-arg", action="append", default=[],
+                    help="an extra argument for --baseline, e.g. --baseline-arg=--rapier-contacts (the same build "
+                         "with rapier's contacts beside its default, MuJoCo's)")
     ap.add_argument("--only", help="comma-separated Rust env names (default: all pairs)")
     args = ap.parse_args()
     args.envbench = os.path.abspath(args.envbench)
@@ -104,7 +109,7 @@ def main():
                 break
             best_rs = max(best_rs, rs_row["steps_per_s"])
             if baseline:
-                base_row = rust_row(baseline, name, args.seconds)
+                base_row = rust_row(baseline, name, args.seconds, args.baseline_arg)
                 if base_row.get("available"):
                     best_base = max(best_base, base_row["steps_per_s"])
         row = {"env": name, "mujoco_id": env_id, "mujoco_steps_per_s": round(best_mj), "mujoco_control_dt": mj_dt}

@@ -56,9 +56,9 @@ pub struct Step {
 pub enum EnvError {
     /// No environment has this name.
     #[error(
-        "unknown environment {name:?}; valid names are: {}, and with MuJoCo's soft contacts: {}",
+        "unknown environment {name:?}; valid names are: {}, and with rapier's contacts instead of MuJoCo's: {}",
         NAMES.join(", "),
-        MUJOCO_CONTACT_NAMES.join(", ")
+        RAPIER_CONTACT_NAMES.join(", ")
     )]
     UnknownEnv {
         /// The name that was asked for.
@@ -134,14 +134,15 @@ impl Energy {
 /// Names accepted by [`make`].
 pub const NAMES: &[&str] = &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "swimmer", "ant", "humanoid"];
 
-/// The planar robots with contacts, simulated with MuJoCo's soft contact model instead of rapier's
-/// (`PlanarEnv::set_mujoco_contacts`; `envs/README.md`, "Validation against MuJoCo"). [`make`] builds
-/// them too; they are not in [`NAMES`], whose robots keep the physics of the committed results.
-pub const MUJOCO_CONTACT_NAMES: &[&str] = &[
-    "hopper-mujoco-contacts",
-    "hopper-3obj-mujoco-contacts",
-    "halfcheetah-mujoco-contacts",
-    "walker2d-mujoco-contacts",
+/// The planar robots with contacts, simulated with rapier's own contact model instead of MuJoCo's
+/// soft contacts (`PlanarEnv::set_mujoco_contacts`; `envs/README.md`, "Validation against MuJoCo"):
+/// the physics of every result committed before MuJoCo's contacts became the default, kept so that
+/// those results can be reproduced. [`make`] builds them too; they are not in [`NAMES`].
+pub const RAPIER_CONTACT_NAMES: &[&str] = &[
+    "hopper-rapier-contacts",
+    "hopper-3obj-rapier-contacts",
+    "halfcheetah-rapier-contacts",
+    "walker2d-rapier-contacts",
 ];
 
 /// Builds an environment from its registry name (see [`NAMES`]).
@@ -165,5 +166,5 @@ pub fn check_action(spec: &EnvSpec, action: &[f32]) -> Result<Vec<f32>, EnvError
 }
 
 pub use batch::{AutoStep, BatchEnv, episode_seed};
-pub use planar::{Capsule, MUJOCO_CONTACTS_SUFFIX, PlanarEnv, PlanarKind};
+pub use planar::{Capsule, MUJOCO_CONTACTS_SUFFIX, PlanarEnv, PlanarKind, RAPIER_CONTACTS_SUFFIX};
 pub use render::{Frame, Image, RenderOptions, render, trajectory_svg, write_png_frames};

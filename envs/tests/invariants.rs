@@ -193,22 +193,25 @@ fn no_energy_from_contacts_or_limits() {
     // 20 on: measured after the fix ≤ 3.4e-5 J; before it 0.14–1.5 J (the limits released and re-caught
     // the joints every other step). (2) Long runs of random-action bursts (10 steps) each followed by 40
     // passive steps, seven seeds measured: Ant ≤ 1.5e-2 J (before the fix 2.8e-2 J on this seed),
-    // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J (the planar robots are unchanged by the fix: their bound
-    // is a regression guard).
+    // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J with rapier's contacts (the planar robots are unchanged
+    // by the fix: their bound is a regression guard; their default, MuJoCo's soft contacts, stores
+    // elastic energy and is checked in `mujoco_contacts_gain_no_energy`).
     for a in [0.5f32, -1.0, 0.25] {
         let worst = ant_hold_unpaid(&[a; 8], 20);
         println!("ant held by {a}: largest unpaid energy gain {worst:.2e} J");
         assert!(worst < 1e-3, "ant held by {a}: gained {worst} J not done by the motors");
     }
-    for (name, skip, bound) in [("ant", 20, 0.1), ("walker2d", 0, 1.0), ("halfcheetah", 0, 2.0)] {
+    for (name, skip, bound) in
+        [("ant", 20, 0.1), ("walker2d-rapier-contacts", 0, 1.0), ("halfcheetah-rapier-contacts", 0, 2.0)]
+    {
         let worst = unpaid_energy(name, 5_000, skip, 0x9E37_79B9_7F4A_7C15);
         println!("{name}: largest unpaid energy gain {worst:.2e} J over 5000 steps");
         assert!(worst < bound, "{name}: gained {worst} J not done by the motors");
     }
 }
 
-/// A planar robot with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`), reset
-/// deterministically.
+/// A planar robot with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`, the default),
+/// reset deterministically.
 fn mujoco_contacts(name: &str) -> PlanarEnv {
     let mut e = match PlanarEnv::new(name) {
         Ok(e) => e,

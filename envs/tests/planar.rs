@@ -80,8 +80,21 @@ const MAX_PENETRATION: f32 = 0.15;
 /// 100k steps is 0.13–0.20 m depending on the action seed (both with upstream rapier and with the
 /// patched multibody code), so the share of deep steps is what is bounded tightly.
 const MAX_PENETRATION_HALFCHEETAH: f32 = 0.25;
-/// At most this share of the steps may have a capsule deeper than `DEEP` (HalfCheetah bang-bang: 0.6 %).
-const MAX_DEEP_SHARE: f32 = 0.01;
+/// At most this share of the steps may have a capsule deeper than `DEEP`: twice MuJoCo's own share
+/// under the same programme (PGMORL's XMLs, MuJoCo 4.1.0, 100k control steps from Gymnasium's reset,
+/// numpy's random actions; MuJoCo's soft contacts let a hard landing sink several centimetres), at
+/// least 1 %. MuJoCo measured: Hopper 0.69 % (random) and 2.38 % (bang-bang), HalfCheetah 0.10 % and
+/// 0.69 %, Walker2d 0 % and 0.004 %; ours with MuJoCo's contacts: Hopper 1.0 % and 3.5 %, HalfCheetah
+/// 0.3 % and 1.2 %, Walker2d 0 % and 0.1 % (its maximum depths are MuJoCo's within 1–4 cm).
+fn max_deep_share(name: &str, bang_bang: bool) -> f32 {
+    let mujoco: f32 = match (name, bang_bang) {
+        ("hopper" | "hopper-3obj", false) => 0.0069,
+        ("hopper" | "hopper-3obj", true) => 0.0238,
+        ("halfcheetah", true) => 0.0069,
+        _ => 0.0,
+    };
+    (2.0 * mujoco).max(0.01)
+}
 const DEEP: f32 = 0.04;
 const MAX_LINEAR_SPEED: f32 = 25.0;
 const MAX_ANGULAR_SPEED: f32 = 80.0;
@@ -124,7 +137,7 @@ fn stress(name: &str, bang_bang: bool) {
     let max_depth = if name == "halfcheetah" { MAX_PENETRATION_HALFCHEETAH } else { MAX_PENETRATION };
     assert!(worst_depth < max_depth, "{name}: a body went {worst_depth} m into the floor");
     let share = deep_steps as f32 / stress_steps() as f32;
-    assert!(share < MAX_DEEP_SHARE, "{name}: {deep_steps} steps with a body deeper than {DEEP} m");
+    assert!(share < max_deep_share(name, bang_bang), "{name}: {deep_steps} steps with a body deeper than {DEEP} m");
     assert!(worst_lin < MAX_LINEAR_SPEED, "{name}: linear speed {worst_lin}");
     assert!(worst_ang < MAX_ANGULAR_SPEED, "{name}: angular speed {worst_ang}");
 }
@@ -337,11 +350,13 @@ fn agrees_with_mujoco_on_scripted_rollouts() {
     for (k, want) in [-0.152f32, 1.395, -0.170, 0.052, 0.187, -1.648].into_iter().enumerate() {
         close(e.qpos()[k], want, 0.05, &format!("hopper kick qpos[{k}]"));
     }
-    // Walker2d alternating gait for 200 steps: MuJoCo survives and ends at x = 0.41 (0.41–0.46 from reset
-    // perturbations of 1e-5); checked from three resets so that the comparison cannot rest on one lucky
-    // trajectory.
+    // Walker2d alternating gait for 200 steps: MuJoCo survives and ends at x = 0.41 (0.41–0.47 from reset
+    // perturbations of 1e-6 to 2e-5); checked from three resets so that the comparison cannot rest on
+    // one lucky trajectory. With rapier's contacts (0.13–0.34 m); with MuJoCo's, the default, ours
+    // walks twice MuJoCo's distance (0.75–0.82 m) and falls at step 196 from 2 of 6 perturbed resets,
+    // a disagreement of the same kind as the suite's Walker2d `half` row (envs/README.md).
     for noise in [0.0, 1e-5, 2e-5] {
-        let (n, _, x, _) = gait_from("walker2d", noise, 200, walker_gait);
+        let (n, _, x, _) = gait_from("walker2d-rapier-contacts", noise, 200, walker_gait);
         assert_eq!(n, 200, "walker2d fell (reset noise {noise})");
         close(x, 0.43, 0.22, "walker2d gait x");
     }
@@ -379,8 +394,8 @@ fn agrees_with_the_mujoco_agreement_suite() {
     check_agreement(&cases, false);
 }
 
-/// The same with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`): the suite's PASS rows
-/// of `scripts/agreement.py --mujoco-contacts` among the non-chaotic cases of the robots with contacts
+/// The same with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`, the default): the
+/// suite's PASS rows of `scripts/agreement.py` among the non-chaotic cases of the robots with contacts
 /// (10 of 12, against 6 with rapier's contacts; `envs/README.md`).
 #[test]
 fn agrees_with_the_mujoco_agreement_suite_with_mujoco_contacts() {
@@ -454,41 +469,53 @@ fn check_agreement(cases: &[(&str, &str, usize, [f32; 2])], mujoco_contacts: boo
     }
 }
 
-/// The `-mujoco-contacts` registry names build their robot with MuJoCo's soft contacts: the same
-/// dimensions and objectives, the name in the spec, the trajectory of `set_mujoco_contacts(true)` and
-/// not that of rapier's contacts; the Swimmer (no contacts) has no such name.
+/// MuJoCo's soft contacts are the default of the planar robots with contacts; the
+/// `-rapier-contacts` registry names build them with rapier's contacts instead: the same dimensions
+/// and objectives, the name in the spec, the trajectory of `set_mujoco_contacts(false)` and not that
+/// of the default. The former `-mujoco-contacts` names build the default robot. The Swimmer (no
+/// contacts) has no such names.
 #[test]
-fn mujoco_contact_names_build_the_soft_contact_robots() {
-    for (&soft, base) in
-        pgmorl_envs::MUJOCO_CONTACT_NAMES.iter().zip(["hopper", "hopper-3obj", "halfcheetah", "walker2d"])
+fn rapier_contact_names_build_the_rigid_contact_robots() {
+    for (&rigid, base) in
+        pgmorl_envs::RAPIER_CONTACT_NAMES.iter().zip(["hopper", "hopper-3obj", "halfcheetah", "walker2d"])
     {
-        let Ok(mut a) = make(soft) else { panic!("{soft} does not build") };
-        assert_eq!(a.spec().name, soft);
+        let Ok(mut a) = make(rigid) else { panic!("{rigid} does not build") };
+        assert_eq!(a.spec().name, rigid);
         let mut b = env(base);
-        b.set_mujoco_contacts(true);
-        assert_eq!(b.spec().name, soft, "set_mujoco_contacts names the physics");
+        assert!(b.mujoco_contacts(), "{base}: MuJoCo's contacts are the default");
+        b.set_mujoco_contacts(false);
+        assert_eq!(b.spec().name, rigid, "set_mujoco_contacts names the physics");
         let mut c = env(base);
+        let Ok(mut d) = make(&format!("{base}-mujoco-contacts")) else {
+            panic!("{base}-mujoco-contacts does not build")
+        };
+        assert_eq!(d.spec().name, base, "the former name builds the default robot");
         assert_eq!((a.spec().obs_dim, a.spec().act_dim), (c.spec().obs_dim, c.spec().act_dim));
         assert_eq!(a.spec().objective_names, c.spec().objective_names);
-        let (mut same, mut differs) = (true, false);
+        let (mut same, mut alias, mut differs) = (true, true, false);
         a.reset(3);
         b.reset(3);
         c.reset(3);
+        d.reset(3);
         let n = a.spec().act_dim;
         for k in 0..60 {
             let u: Vec<f32> = (0..n).map(|j| (0.3 * k as f32 + j as f32).sin()).collect();
-            let (sa, sb, sc) = (a.step(&u).unwrap(), b.step(&u).unwrap(), c.step(&u).unwrap());
+            let (sa, sb, sc, sd) = (a.step(&u).unwrap(), b.step(&u).unwrap(), c.step(&u).unwrap(), d.step(&u).unwrap());
             same &= sa.obs == sb.obs && sa.rewards == sb.rewards;
+            alias &= sc.obs == sd.obs && sc.rewards == sd.rewards;
             differs |= sa.obs != sc.obs;
-            if sa.terminated || sb.terminated || sc.terminated {
+            if sa.terminated || sb.terminated || sc.terminated || sd.terminated {
                 break;
             }
         }
-        assert!(same, "{soft}: not the trajectory of {base} with set_mujoco_contacts(true)");
-        assert!(differs, "{soft}: the same trajectory as {base} with rapier's contacts");
-        b.set_mujoco_contacts(false);
+        assert!(same, "{rigid}: not the trajectory of {base} with set_mujoco_contacts(false)");
+        assert!(alias, "{base}-mujoco-contacts: not the trajectory of {base}");
+        assert!(differs, "{rigid}: the same trajectory as {base} with MuJoCo's contacts");
+        b.set_mujoco_contacts(true);
         assert_eq!(b.spec().name, base);
     }
-    let Err(e) = make("swimmer-mujoco-contacts") else { panic!("the Swimmer has no contacts to soften") };
-    assert!(e.to_string().contains("hopper-mujoco-contacts"), "{e}");
+    for name in ["swimmer-rapier-contacts", "swimmer-mujoco-contacts"] {
+        let Err(e) = make(name) else { panic!("the Swimmer has no contacts") };
+        assert!(e.to_string().contains("hopper-rapier-contacts"), "{e}");
+    }
 }

@@ -133,7 +133,8 @@ fn relative_error(achieved: &[f64], predicted: &[f32]) -> f64 {
 /// anchor's objectives the mean of 10 evaluation episodes) keeps its promise on the simulated Hopper:
 /// at the ray through each anchor and through the midpoint of each segment, the objectives achieved
 /// over 5 episodes (other seeds than the export's) are within 5 % (Euclidean, relative) of what the
-/// file predicts there (measured with the committed file: 0.12–1.62 % over the 8 preferences; `pgmorl
+/// file predicts there (measured with the committed file, trained with MuJoCo's contacts: 0.02–1.93 %
+/// over its 46 preferences, 24 anchors and 22 segments; `pgmorl
 /// verify` prints the same kind of table for any file). A preference switch in the
 /// middle of an episode moves the controller to the other end of the front without a fault.
 #[test]
@@ -164,6 +165,7 @@ fn a_trained_file_keeps_its_promise_on_the_simulated_hopper() {
         let predicted = rt.set_preference(w).unwrap().objectives.to_vec();
         let achieved = mean_returns(env.as_mut(), &mut rt, 5, 1000);
         let error = relative_error(&achieved, &predicted);
+        eprintln!("preference {w:?}: {:.2} % off the prediction", 100.0 * error);
         assert!(
             error < 0.05,
             "preference {w:?}: achieved {achieved:?}, predicted {predicted:?} ({:.2} %)",

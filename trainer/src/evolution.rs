@@ -137,9 +137,13 @@ impl TrainConfig {
             // stand (EXPERIMENTS.md, "Why PGMORL's selection concentrates").
             tie_break: select::TieBreak::Nearest,
         };
-        // `num-env-steps` of the reference scripts (per task); a robot with MuJoCo's soft contacts
-        // (`hopper-mujoco-contacts`, …) gets its robot's settings.
-        let per_task: u64 = match env.strip_suffix(pgmorl_envs::MUJOCO_CONTACTS_SUFFIX).unwrap_or(env) {
+        // `num-env-steps` of the reference scripts (per task); a robot with rapier's contacts
+        // (`hopper-rapier-contacts`, …, or the former `hopper-mujoco-contacts`) gets its robot's settings.
+        let robot = [pgmorl_envs::RAPIER_CONTACTS_SUFFIX, pgmorl_envs::MUJOCO_CONTACTS_SUFFIX]
+            .iter()
+            .find_map(|suffix| env.strip_suffix(suffix))
+            .unwrap_or(env);
+        let per_task: u64 = match robot {
             "halfcheetah" | "walker2d" => {
                 (c.warmup_iterations, c.task_iterations) = (80, 20);
                 5_000_000
@@ -429,7 +433,33 @@ pub struct RunState {
     pub finished: bool,
 }
 
-const STATE_FORMAT: &str = "pgmorl-run-1";
+/// `pgmorl-run-2` since the planar robots' plain names simulate MuJoCo's soft contacts; a run-1
+/// checkpoint was made with rapier's contacts ([`env_of_checkpoint`]).
+const STATE_FORMAT: &str = "pgmorl-run-2";
+const STATE_FORMAT_RAPIER_CONTACTS: &str = "pgmorl-run-1";
+
+/// The environment a checkpoint's run is on, from its `format` and `env` fields: a run of format
+/// `pgmorl-run-1` (before MuJoCo's soft contacts became the planar robots' default) on `hopper`,
+/// `hopper-3obj`, `halfcheetah` or `walker2d` ran with rapier's contacts, registered now as
+/// `hopper-rapier-contacts` and so on, so resuming, forking or exporting it keeps its physics.
+pub fn env_of_checkpoint(format: &str, env: &str) -> String {
+    let rigid = format!("{env}{}", pgmorl_envs::RAPIER_CONTACTS_SUFFIX);
+    if format == STATE_FORMAT_RAPIER_CONTACTS && pgmorl_envs::RAPIER_CONTACT_NAMES.contains(&rigid.as_str()) {
+        rigid
+    } else {
+        env.to_owned()
+    }
+}
+
+impl RunState {
+    /// Brings a checkpoint of an earlier format to this one (see [`env_of_checkpoint`]).
+    pub(crate) fn upgrade(&mut self) {
+        if self.format == STATE_FORMAT_RAPIER_CONTACTS {
+            self.env = env_of_checkpoint(&self.format, &self.env);
+            self.format = STATE_FORMAT.into();
+        }
+    }
+}
 
 /// The settings of [`TrainConfig`] the warm-up does not use, which a run forked from a warm-up
 /// ([`Trainer::from_warmup`]) may change.

@@ -125,7 +125,7 @@ enum Command {
     },
     /// Train one policy for one weight with MOPG (multi-objective PPO).
     Mopg {
-        /// Environment name (see `pgmorl_envs::NAMES`; `pgmorl_envs::MUJOCO_CONTACT_NAMES` for the planar robots with MuJoCo's soft contacts, e.g. hopper-mujoco-contacts; `point-mass` for the test problem).
+        /// Environment name (see `pgmorl_envs::NAMES`; the planar robots simulate MuJoCo's soft contacts, `pgmorl_envs::RAPIER_CONTACT_NAMES` rapier's, e.g. hopper-rapier-contacts; `point-mass` for the test problem).
         #[arg(long)]
         env: String,
         /// Weight ω, comma-separated, one component per objective (normalised to sum 1).

@@ -84,11 +84,14 @@ impl RunDir {
         TrainerError::BadRun { path: self.root.clone(), reason }
     }
 
-    /// Reads the checkpoint.
+    /// Reads the checkpoint, brought to the current format (a run made with rapier's contacts
+    /// names its robot's `-rapier-contacts` environment: `evolution::env_of_checkpoint`).
     pub fn read_checkpoint(&self) -> Result<RunState, TrainerError> {
         let path = self.root.join(CHECKPOINT);
         let text = std::fs::read_to_string(&path).map_err(|e| TrainerError::io(&path, e))?;
-        serde_json::from_str(&text).map_err(|e| self.bad(format!("{CHECKPOINT}: {e}")))
+        let mut state: RunState = serde_json::from_str(&text).map_err(|e| self.bad(format!("{CHECKPOINT}: {e}")))?;
+        state.upgrade();
+        Ok(state)
     }
 
     /// Writes the checkpoint (atomically).

@@ -218,10 +218,12 @@ pub fn run(args: Args) -> Result<()> {
 type Act<'a> = dyn FnMut(&[f32], &mut [f32]) -> Result<()> + 'a;
 
 /// Says on stderr when a family file is run on another environment than the one it was exported
-/// from (for instance `hopper` and `hopper-mujoco-contacts`: the same robot, other contact physics).
-/// That is allowed (a policy's transfer is worth measuring) but its predictions are the other's.
+/// from (for instance `hopper` and `hopper-rapier-contacts`: the same robot, other contact physics).
+/// That is allowed (a policy's transfer is worth measuring) but its predictions are the other's. The
+/// former `-mujoco-contacts` names are the default robots' (`pgmorl_envs::MUJOCO_CONTACTS_SUFFIX`).
 pub(crate) fn warn_other_env(path: &std::path::Path, file_env: &str, env: &str) {
-    if file_env != env {
+    let canonical = |n: &'_ str| n.strip_suffix(pgmorl_envs::MUJOCO_CONTACTS_SUFFIX).unwrap_or(n).to_owned();
+    if canonical(file_env) != canonical(env) {
         eprintln!(
             "warning: {} was exported from a run on {file_env}; --env {env} is another environment, so \
              the file's predictions are {file_env}'s",

@@ -386,9 +386,10 @@ fn plot_a_run_and_learning_curves() {
         let o = pgmorl(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
     }
-    // The file was exported from a Hopper run (rapier's contacts): evaluating it with MuJoCo's soft
-    // contacts is allowed, and says so; on its own environment, nothing is said.
-    for (env, warned) in [("hopper-mujoco-contacts", true), ("hopper", false)] {
+    // The file was exported from a Hopper run (MuJoCo's soft contacts, the default): evaluating it
+    // with rapier's contacts is allowed, and says so; on its own environment (also under the former
+    // name of MuJoCo's contacts), nothing is said.
+    for (env, warned) in [("hopper-rapier-contacts", true), ("hopper", false), ("hopper-mujoco-contacts", false)] {
         let o = pgmorl(&["eval", file, "--env", env, "--weight", "0.8,0.2", "--episodes", "1"]);
         assert!(o.status.success(), "{env}: {}", text(&o));
         let err = String::from_utf8_lossy(&o.stderr);

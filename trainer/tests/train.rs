@@ -359,12 +359,19 @@ fn budget_and_configuration_errors_are_clear() {
     assert_eq!((h3.num_tasks, h3.warmup_weights(3).len(), h3.sparsity_weight), (15, 15, 1e6));
     assert_eq!(TrainConfig::for_env("swimmer").budget, 6 * 244 * 8192);
     assert_eq!(TrainConfig::for_env("humanoid").budget, 6 * 1220 * 16384);
-    // A robot with MuJoCo's soft contacts has its robot's settings.
-    let soft = TrainConfig::for_env("hopper-3obj-mujoco-contacts");
-    assert_eq!((soft.num_tasks, soft.sparsity_weight, soft.budget), (h3.num_tasks, h3.sparsity_weight, h3.budget));
+    // A robot with rapier's contacts, or under the former name of MuJoCo's, has its robot's settings.
+    for name in ["hopper-3obj-rapier-contacts", "hopper-3obj-mujoco-contacts"] {
+        let other = TrainConfig::for_env(name);
+        assert_eq!(
+            (other.num_tasks, other.sparsity_weight, other.budget),
+            (h3.num_tasks, h3.sparsity_weight, h3.budget)
+        );
+    }
     let cheetah = TrainConfig::for_env("halfcheetah");
-    let soft = TrainConfig::for_env("halfcheetah-mujoco-contacts");
-    assert_eq!((soft.warmup_iterations, soft.budget), (cheetah.warmup_iterations, cheetah.budget));
+    for name in ["halfcheetah-rapier-contacts", "halfcheetah-mujoco-contacts"] {
+        let other = TrainConfig::for_env(name);
+        assert_eq!((other.warmup_iterations, other.budget), (cheetah.warmup_iterations, cheetah.budget));
+    }
 }
 
 #[test]
@@ -466,5 +473,39 @@ fn evaluation_from_the_deterministic_reset_is_the_same_for_every_seed() {
         panic!("created a run that cannot evaluate")
     };
     assert!(e.to_string().contains("eval_deterministic_reset"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A checkpoint of the first format was made before MuJoCo's soft contacts became the planar
+/// robots' default: reading it names its robot's `-rapier-contacts` environment, the physics it ran
+/// with, so that resuming or exporting it keeps them; newer checkpoints and robots without contacts
+/// keep their names.
+#[test]
+fn a_run_made_with_rapier_contacts_keeps_them() {
+    use pgmorl_trainer::evolution::env_of_checkpoint;
+    for (format, env, want) in [
+        ("pgmorl-run-1", "hopper", "hopper-rapier-contacts"),
+        ("pgmorl-run-1", "hopper-3obj", "hopper-3obj-rapier-contacts"),
+        ("pgmorl-run-1", "walker2d", "walker2d-rapier-contacts"),
+        ("pgmorl-run-1", "halfcheetah", "halfcheetah-rapier-contacts"),
+        ("pgmorl-run-1", "swimmer", "swimmer"),
+        ("pgmorl-run-1", "ant", "ant"),
+        ("pgmorl-run-1", "point-mass", "point-mass"),
+        ("pgmorl-run-2", "hopper", "hopper"),
+    ] {
+        assert_eq!(env_of_checkpoint(format, env), want, "{format} {env}");
+    }
+    let dir = scratch("run-1");
+    let s = train(&dir, Algo::Pgmorl, 3, TrainConfig::for_env("point-mass"));
+    assert_eq!(s.format, "pgmorl-run-2");
+    let path = dir.join("checkpoint.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    for (env, want) in [("hopper", "hopper-rapier-contacts"), ("swimmer", "swimmer")] {
+        v["format"] = "pgmorl-run-1".into();
+        v["env"] = env.into();
+        std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+        let state = pgmorl_trainer::run_dir::RunDir::open(&dir).unwrap().read_checkpoint().unwrap();
+        assert_eq!((state.format.as_str(), state.env.as_str()), ("pgmorl-run-2", want));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -2,7 +2,7 @@
 //! the episode as JSON lines, for `scripts/agreement.py` (the agreement suite against MuJoCo, issue 12).
 //!
 //! ```text
-//! agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] [--mujoco-contacts] < actions
+//! agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] [--rapier-contacts] < actions
 //! ```
 //!
 //! `actions`: one control step per line, the action's components (normalised, in `[-1, 1]`; clipped
@@ -15,15 +15,15 @@
 //! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation). `--reset-noise P` (planar robots only)
 //! starts from `qpos` perturbed by U(±P) instead, drawn from `--seed S` (default 0), for our own
 //! sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
-//! HalfCheetah, for instance). `--mujoco-contacts` (planar robots only) simulates the contacts with
-//! MuJoCo's soft model (`PlanarEnv::set_mujoco_contacts`). Bad arguments or input: one error line on stderr and exit status 2.
+//! HalfCheetah, for instance). `--rapier-contacts` (planar robots only) simulates the contacts with
+//! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`). Bad arguments or input: one error line on stderr and exit status 2.
 
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
 
 use pgmorl_envs::{MoEnv, PlanarEnv, make};
 
-const USAGE: &str = "usage: agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] [--mujoco-contacts] < actions (one step per line, components separated by spaces)";
+const USAGE: &str = "usage: agreement --env NAME [--horizon N] [--reset-noise P --seed S] [--through] [--rapier-contacts] < actions (one step per line, components separated by spaces)";
 
 struct Args {
     env: String,
@@ -31,7 +31,7 @@ struct Args {
     noise: f32,
     seed: u64,
     through: bool,
-    mujoco_contacts: bool,
+    rapier_contacts: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -40,7 +40,7 @@ fn parse_args() -> Result<Args, String> {
     let mut noise = 0.0f32;
     let mut seed = 0u64;
     let mut through = false;
-    let mut mujoco_contacts = false;
+    let mut rapier_contacts = false;
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -62,7 +62,7 @@ fn parse_args() -> Result<Args, String> {
                 seed = v.parse::<u64>().map_err(|_| format!("--seed: not an integer: {v:?}"))?;
             }
             "--through" => through = true,
-            "--mujoco-contacts" => mujoco_contacts = true,
+            "--rapier-contacts" => rapier_contacts = true,
             other => return Err(format!("unknown argument {other:?}; {USAGE}")),
         }
     }
@@ -72,7 +72,7 @@ fn parse_args() -> Result<Args, String> {
         noise,
         seed,
         through,
-        mujoco_contacts,
+        rapier_contacts,
     })
 }
 
@@ -92,7 +92,9 @@ fn run(args: &Args) -> Result<(), String> {
     let mut driven = match PlanarEnv::new(&args.env) {
         Ok(mut e) => {
             e.set_reset_noise(args.noise, 0.0);
-            e.set_mujoco_contacts(args.mujoco_contacts);
+            if args.rapier_contacts {
+                e.set_mujoco_contacts(false);
+            }
             e.reset(args.seed);
             Driven::Planar(Box::new(e))
         }
@@ -104,8 +106,8 @@ fn run(args: &Args) -> Result<(), String> {
             if args.noise != 0.0 {
                 return Err("--reset-noise is for the planar robots only".to_owned());
             }
-            if args.mujoco_contacts {
-                return Err("--mujoco-contacts is for the planar robots only".to_owned());
+            if args.rapier_contacts {
+                return Err("--rapier-contacts is for the planar robots only".to_owned());
             }
             // PGMORL's Ant resets deterministically; so does ours (the seed is unused).
             env.set_deterministic_reset();

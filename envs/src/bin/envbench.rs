@@ -2,17 +2,17 @@
 //! build, and the batch throughput on a rayon pool.
 //!
 //! ```text
-//! envbench [--seconds S] [--steps N] [--threads N] [--batch N] [--only NAME] [--mujoco-contacts] [--json]
+//! envbench [--seconds S] [--steps N] [--threads N] [--batch N] [--only NAME] [--rapier-contacts] [--json]
 //! ```
 //! Actions are uniform random in [-1, 1]; episodes reset on termination or truncation (the reset is
 //! timed too). `--steps N` runs exactly N single-thread control steps instead of a time budget (for
 //! `perf` and CPU-time comparisons of two builds); `--batch 0` skips the batch measurement.
-//! `--mujoco-contacts` runs the planar robots with MuJoCo's soft contact model
-//! (`PlanarEnv::set_mujoco_contacts`), single-thread only (no batch figure for them).
+//! `--rapier-contacts` runs the planar robots with rapier's own contacts instead of MuJoCo's soft
+//! contact model, the default (their `-rapier-contacts` names, `pgmorl_envs::RAPIER_CONTACT_NAMES`).
 
 use std::time::Instant;
 
-use pgmorl_envs::{BatchEnv, EnvError, MoEnv, NAMES, PlanarEnv, make};
+use pgmorl_envs::{BatchEnv, EnvError, MoEnv, NAMES, RAPIER_CONTACT_NAMES, RAPIER_CONTACTS_SUFFIX, make};
 
 struct Args {
     seconds: f64,
@@ -21,12 +21,12 @@ struct Args {
     batch: usize,
     only: Option<String>,
     json: bool,
-    mujoco_contacts: bool,
+    rapier_contacts: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
     let mut a =
-        Args { seconds: 2.0, steps: None, threads: 2, batch: 8, only: None, json: false, mujoco_contacts: false };
+        Args { seconds: 2.0, steps: None, threads: 2, batch: 8, only: None, json: false, rapier_contacts: false };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
@@ -37,10 +37,10 @@ fn parse_args() -> Result<Args, String> {
             "--batch" => a.batch = value("--batch")?.parse().map_err(|e| format!("--batch: {e}"))?,
             "--only" => a.only = Some(value("--only")?),
             "--json" => a.json = true,
-            "--mujoco-contacts" => a.mujoco_contacts = true,
+            "--rapier-contacts" => a.rapier_contacts = true,
             "-h" | "--help" => {
                 return Err(
-                    "usage: envbench [--seconds S] [--steps N] [--threads N] [--batch N] [--only NAME] [--mujoco-contacts] [--json]"
+                    "usage: envbench [--seconds S] [--steps N] [--threads N] [--batch N] [--only NAME] [--rapier-contacts] [--json]"
                         .into(),
                 );
             }
@@ -132,16 +132,11 @@ fn main() {
         if args.only.as_deref().is_some_and(|o| o != name) {
             continue;
         }
-        let planar = if args.mujoco_contacts { PlanarEnv::new(name).ok() } else { None };
-        let soft = planar.is_some();
-        let made = match planar {
-            Some(mut e) => {
-                e.set_mujoco_contacts(true);
-                e.reset(0);
-                Ok(Box::new(e) as Box<dyn MoEnv>)
-            }
-            None => make(name),
-        };
+        // The robot with rapier's contacts is registered under its own name; the table keeps the
+        // robot's plain name.
+        let rigid = format!("{name}{RAPIER_CONTACTS_SUFFIX}");
+        let build = if args.rapier_contacts && RAPIER_CONTACT_NAMES.contains(&rigid.as_str()) { &rigid } else { name };
+        let made = make(build);
         let mut env = match made {
             Ok(e) => e,
             Err(EnvError::UnknownEnv { .. }) => {
@@ -165,7 +160,7 @@ fn main() {
             }
         };
         // `--batch 0` skips the batch measurement.
-        let many = match (args.batch > 0 && !soft).then(|| batched(name, args.batch, args.threads, args.seconds)) {
+        let many = match (args.batch > 0).then(|| batched(build, args.batch, args.threads, args.seconds)) {
             None => 0.0,
             Some(Ok(v)) => v,
             Some(Err(e)) => {

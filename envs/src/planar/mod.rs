@@ -26,9 +26,15 @@ pub enum PlanarKind {
     Swimmer,
 }
 
-/// The suffix of the registry names whose robots use MuJoCo's soft contact model
-/// ([`PlanarEnv::set_mujoco_contacts`]): `hopper-mujoco-contacts` and so on (see
-/// [`crate::MUJOCO_CONTACT_NAMES`]).
+/// The suffix of the registry names whose robots use rapier's own contact model instead of MuJoCo's
+/// soft contacts ([`PlanarEnv::set_mujoco_contacts`]): `hopper-rapier-contacts` and so on (see
+/// [`crate::RAPIER_CONTACT_NAMES`]), the physics of every result committed before MuJoCo's contacts
+/// became the default.
+pub const RAPIER_CONTACTS_SUFFIX: &str = "-rapier-contacts";
+
+/// The suffix of the names that, before MuJoCo's soft contacts became the default, chose them
+/// (`hopper-mujoco-contacts`, …). They are still accepted, for the runs and files that recorded
+/// them, and build the default robot (whose `spec().name` is the plain name).
 pub const MUJOCO_CONTACTS_SUFFIX: &str = "-mujoco-contacts";
 
 impl PlanarKind {
@@ -62,13 +68,13 @@ impl PlanarKind {
         }
     }
 
-    /// The registry name of this robot with MuJoCo's soft contacts, if it has contacts.
-    fn mujoco_contacts_name(self) -> Option<&'static str> {
+    /// The registry name of this robot with rapier's contacts, if it has contacts.
+    fn rapier_contacts_name(self) -> Option<&'static str> {
         match self {
-            Self::Hopper => Some("hopper-mujoco-contacts"),
-            Self::Hopper3 => Some("hopper-3obj-mujoco-contacts"),
-            Self::HalfCheetah => Some("halfcheetah-mujoco-contacts"),
-            Self::Walker2d => Some("walker2d-mujoco-contacts"),
+            Self::Hopper => Some("hopper-rapier-contacts"),
+            Self::Hopper3 => Some("hopper-3obj-rapier-contacts"),
+            Self::HalfCheetah => Some("halfcheetah-rapier-contacts"),
+            Self::Walker2d => Some("walker2d-rapier-contacts"),
             Self::Swimmer => None,
         }
     }
@@ -127,25 +133,33 @@ impl std::fmt::Debug for PlanarEnv {
 
 impl PlanarEnv {
     /// Builds a planar environment by registry name (`"hopper"`, `"hopper-3obj"`, `"halfcheetah"`,
-    /// `"walker2d"`, `"swimmer"`, or one of them but the Swimmer with [`MUJOCO_CONTACTS_SUFFIX`] for
-    /// MuJoCo's soft contacts), reset with seed 0.
+    /// `"walker2d"`, `"swimmer"`, or one of them but the Swimmer with [`RAPIER_CONTACTS_SUFFIX`] for
+    /// rapier's contacts instead of MuJoCo's, or with the former [`MUJOCO_CONTACTS_SUFFIX`]), reset
+    /// with seed 0.
     pub fn new(name: &str) -> Result<Self, EnvError> {
         let unknown = || EnvError::UnknownEnv { name: name.to_owned() };
-        match name.strip_suffix(MUJOCO_CONTACTS_SUFFIX) {
-            Some(base) => {
-                let kind = PlanarKind::from_name(base).filter(|k| k.mujoco_contacts_name().is_some());
-                let mut env = Self::from_kind(kind.ok_or_else(unknown)?);
-                env.set_mujoco_contacts(true);
-                env.reset(0);
-                Ok(env)
-            }
-            None => Ok(Self::from_kind(PlanarKind::from_name(name).ok_or_else(unknown)?)),
+        let with_contacts =
+            |base: &str| PlanarKind::from_name(base).filter(|k| k.rapier_contacts_name().is_some()).ok_or_else(unknown);
+        if let Some(base) = name.strip_suffix(RAPIER_CONTACTS_SUFFIX) {
+            let kind = with_contacts(base)?;
+            let mut model = kind.model();
+            model.mujoco_contacts = false;
+            let mut env = Self::with_model(kind, model);
+            env.set_mujoco_contacts(false); // names the physics
+            Ok(env)
+        } else if let Some(base) = name.strip_suffix(MUJOCO_CONTACTS_SUFFIX) {
+            Ok(Self::from_kind(with_contacts(base)?))
+        } else {
+            Ok(Self::from_kind(PlanarKind::from_name(name).ok_or_else(unknown)?))
         }
     }
 
     /// Builds the environment of `kind`, reset with seed 0.
     pub fn from_kind(kind: PlanarKind) -> Self {
-        let model = kind.model();
+        Self::with_model(kind, kind.model())
+    }
+
+    fn with_model(kind: PlanarKind, model: model::Model) -> Self {
         let spec = kind.spec(&model);
         let ctrl_scale = model.bodies.iter().filter_map(|b| b.hinge).map(|h| h.ctrl_scale).collect();
         let noise = kind.default_noise();
@@ -170,19 +184,24 @@ impl PlanarEnv {
         self.noise.1 = vel.abs();
     }
 
-    /// Simulates the robot–floor contacts with MuJoCo's soft contact model (the XML's `solref`,
+    /// Whether the robot–floor contacts follow MuJoCo's soft contact model (the XML's `solref`,
     /// `solimp`, `margin`, `condim 3` pyramidal friction; the vendored rapier's
-    /// `IntegrationParameters::mujoco_contacts`) instead of rapier's: the agreement suite's rows
-    /// then match MuJoCo far more closely (`envs/README.md`). The registry names with
-    /// [`MUJOCO_CONTACTS_SUFFIX`] build robots with it on; `spec().name` follows the setting, so a
-    /// run records which physics it used. Takes effect at the next [`MoEnv::reset`]; no effect on
-    /// the Swimmer (no contacts).
+    /// `IntegrationParameters::mujoco_contacts`), the default, or rapier's own (`false`): with
+    /// MuJoCo's the agreement suite's rows match MuJoCo far more closely (`envs/README.md`). The
+    /// registry names with [`RAPIER_CONTACTS_SUFFIX`] build robots with rapier's; `spec().name`
+    /// follows the setting, so a run records which physics it used. Takes effect at the next
+    /// [`MoEnv::reset`]; no effect on the Swimmer (no contacts).
     pub fn set_mujoco_contacts(&mut self, on: bool) {
-        if let Some(soft) = self.kind.mujoco_contacts_name() {
+        if let Some(rigid) = self.kind.rapier_contacts_name() {
             self.model.mujoco_contacts = on;
             let base = self.kind.spec(&self.model).name;
-            self.spec.name = if on { soft } else { base };
+            self.spec.name = if on { base } else { rigid };
         }
+    }
+
+    /// Whether the contacts follow MuJoCo's soft model ([`PlanarEnv::set_mujoco_contacts`]).
+    pub fn mujoco_contacts(&self) -> bool {
+        self.model.mujoco_contacts
     }
 
     /// MuJoCo-style generalized positions (`qpos`): root x, root z, root pitch, hinge angles.

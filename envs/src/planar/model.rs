@@ -229,7 +229,7 @@ pub(crate) fn hopper() -> Model {
             margin: 0.001,
             invweight: 0.067,
         }),
-        mujoco_contacts: false,
+        mujoco_contacts: true,
         fluid: None,
     }
 }
@@ -298,7 +298,7 @@ pub(crate) fn walker2d() -> Model {
             margin: 0.0,
             invweight: 0.092,
         }),
-        mujoco_contacts: false,
+        mujoco_contacts: true,
         fluid: None,
     }
 }
@@ -395,7 +395,7 @@ pub(crate) fn halfcheetah() -> Model {
             margin: 0.0,
             invweight: 0.255,
         }),
-        mujoco_contacts: false,
+        mujoco_contacts: true,
         fluid: None,
     }
 }

@@ -84,8 +84,8 @@ const MAX_PENETRATION_HALFCHEETAH: f32 = 0.25;
 /// under the same programme (PGMORL's XMLs, MuJoCo 4.1.0, 100k control steps from Gymnasium's reset,
 /// numpy's random actions; MuJoCo's soft contacts let a hard landing sink several centimetres), at
 /// least 1 %. MuJoCo measured: Hopper 0.69 % (random) and 2.38 % (bang-bang), HalfCheetah 0.10 % and
-/// 0.69 %, Walker2d 0 % and 0.004 %; ours with MuJoCo's contacts: Hopper 1.0 % and 3.5 %, HalfCheetah
-/// 0.3 % and 1.2 %, Walker2d 0 % and 0.1 % (its maximum depths are MuJoCo's within 1–4 cm).
+/// 0.69 %, Walker2d 0 % and 0.004 %; ours with MuJoCo's contacts: Hopper 1.0 % and 3.3 %, HalfCheetah
+/// 0.3 % and 1.0 %, Walker2d 0 % and 0.1 % (its maximum depths are MuJoCo's within 1–3 cm).
 fn max_deep_share(name: &str, bang_bang: bool) -> f32 {
     let mujoco: f32 = match (name, bang_bang) {
         ("hopper" | "hopper-3obj", false) => 0.0069,
@@ -353,8 +353,7 @@ fn agrees_with_mujoco_on_scripted_rollouts() {
     // Walker2d alternating gait for 200 steps: MuJoCo survives and ends at x = 0.41 (0.41–0.47 from reset
     // perturbations of 1e-6 to 2e-5); checked from three resets so that the comparison cannot rest on
     // one lucky trajectory. With rapier's contacts (0.13–0.34 m); with MuJoCo's, the default, ours
-    // walks twice MuJoCo's distance (0.75–0.82 m) and falls at step 196 from 2 of 6 perturbed resets,
-    // a disagreement of the same kind as the suite's Walker2d `half` row (envs/README.md).
+    // walks twice MuJoCo's distance (0.83–0.85 m) and falls at steps 184–193 (envs/README.md).
     for noise in [0.0, 1e-5, 2e-5] {
         let (n, _, x, _) = gait_from("walker2d-rapier-contacts", noise, 200, walker_gait);
         assert_eq!(n, 200, "walker2d fell (reset noise {noise})");
@@ -394,18 +393,20 @@ fn agrees_with_the_mujoco_agreement_suite() {
     check_agreement(&cases, false);
 }
 
-/// The same with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`, the default): the
-/// suite's PASS rows of `scripts/agreement.py` among the non-chaotic cases of the robots with contacts
-/// (10 of 12, against 6 with rapier's contacts; `envs/README.md`).
+/// The same with MuJoCo's soft contact model (`PlanarEnv::set_mujoco_contacts`, the default): every
+/// non-chaotic case of the robots with contacts in `scripts/agreement.py` (all 12 pass, against 6
+/// with rapier's contacts; `envs/README.md`).
 #[test]
 fn agrees_with_the_mujoco_agreement_suite_with_mujoco_contacts() {
     let cases = [
+        ("hopper", "still", 365, [192.49, -106.0]),
         ("hopper", "sine", 15, [8.83, 10.34]),
         ("hopper", "half", 15, [49.2, 14.71]),
         ("hopper", "kick", 9, [-13.86, 15.21]),
         ("hopper", "-half", 16, [-31.56, 25.99]),
         ("walker2d", "still", 229, [206.69, 1145.0]),
         ("walker2d", "sine", 50, [-2.54, 154.0]),
+        ("walker2d", "half", 168, [290.54, 588.0]),
         ("walker2d", "-half", 13, [-4.5, 45.5]),
         ("halfcheetah", "still", 500, [499.75, 2500.0]),
         ("halfcheetah", "half", 500, [510.49, 1750.0]),

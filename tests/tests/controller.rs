@@ -130,11 +130,11 @@ fn relative_error(achieved: &[f64], predicted: &[f32]) -> f64 {
 
 /// The trained file the firmware embeds (`firmware-example/families/hopper.pgmf`, made by
 /// `scripts/firmware-family`: `pgmorl train` on Hopper, `pgmorl analyze`, `pgmorl export RUN`, every
-/// anchor's objectives the mean of 10 evaluation episodes) keeps its promise on the simulated Hopper:
+/// anchor's objectives the mean of 30 evaluation episodes) keeps its promise on the simulated Hopper:
 /// at the ray through each anchor and through the midpoint of each segment, the objectives achieved
 /// over 5 episodes (other seeds than the export's) are within 5 % (Euclidean, relative) of what the
-/// file predicts there (measured with the committed file, trained with MuJoCo's contacts: 0.02–1.93 %
-/// over its 46 preferences, 24 anchors and 22 segments; `pgmorl
+/// file predicts there (measured with the committed file, trained with MuJoCo's contacts: 0.19–3.84 %
+/// over its 11 preferences, 7 anchors and 4 segments; `pgmorl
 /// verify` prints the same kind of table for any file). A preference switch in the
 /// middle of an episode moves the controller to the other end of the front without a fault.
 #[test]

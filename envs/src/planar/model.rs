@@ -82,11 +82,16 @@ pub(crate) struct Model {
     pub multibody: bool,
     pub fluid: Option<Fluid>,
     /// MuJoCo's soft contact parameters of the robot–floor contacts (`solref`, `solimp`, `margin`
-    /// of the XML after MuJoCo's combination of the two geoms, and the feet's `body_invweight0`),
+    /// of the XML after MuJoCo's combination of the two geoms, and the feet's `body_invweight0`, for a
+    /// body without its own in [`Model::body_invweight`]),
     /// `None` for a robot without contacts.
     pub contacts: Option<MujocoContacts>,
     /// Simulate the contacts with `contacts` (MuJoCo's soft model) instead of rapier's.
     pub mujoco_contacts: bool,
+    /// MuJoCo's `body_invweight0` of each body, in [`Model::bodies`] order (read from MuJoCo on
+    /// PGMORL's XML): the regularisation of that body's contacts with MuJoCo's model; empty for a
+    /// robot without contacts.
+    pub body_invweight: Vec<f32>,
 }
 
 /// Mass, centre of mass and inertia about the hinge axis of one body.
@@ -230,6 +235,8 @@ pub(crate) fn hopper() -> Model {
             invweight: 0.067,
         }),
         mujoco_contacts: true,
+        // torso, thigh, leg, foot.
+        body_invweight: vec![0.0849, 0.0519, 0.0496, 0.0669],
         fluid: None,
     }
 }
@@ -299,6 +306,8 @@ pub(crate) fn walker2d() -> Model {
             invweight: 0.092,
         }),
         mujoco_contacts: true,
+        // torso, then thigh, leg, foot of the right and of the left leg.
+        body_invweight: vec![0.0573, 0.041, 0.0425, 0.0917, 0.041, 0.0425, 0.0917],
         fluid: None,
     }
 }
@@ -396,6 +405,8 @@ pub(crate) fn halfcheetah() -> Model {
             invweight: 0.255,
         }),
         mujoco_contacts: true,
+        // torso, bthigh, bshin, bfoot, fthigh, fshin, ffoot.
+        body_invweight: vec![0.0642, 0.0969, 0.1272, 0.2437, 0.0815, 0.132, 0.2661],
         fluid: None,
     }
 }
@@ -448,6 +459,7 @@ pub(crate) fn swimmer() -> Model {
         fluid: Some(Fluid { density: 4000.0, viscosity: 0.1 }),
         contacts: None,
         mujoco_contacts: false,
+        body_invweight: Vec::new(),
     }
 }
 

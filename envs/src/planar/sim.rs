@@ -149,11 +149,15 @@ impl Sim {
         for (i, (def, mp)) in model.bodies.iter().zip(&mass_props).enumerate() {
             let com = v2(mp.com);
             let (angle, shift) = poses[i];
-            let rb = RigidBodyBuilder::dynamic()
+            let mut rb = RigidBodyBuilder::dynamic()
                 .translation(com + shift)
                 .rotation(angle)
                 .can_sleep(false)
                 .additional_mass_properties(MassProperties::new(Vector::ZERO, mp.mass, mp.inertia));
+            // MuJoCo regularises each body's contacts with that body's own inverse weight.
+            if let Some(&invweight) = model.body_invweight.get(i) {
+                rb = rb.mujoco_invweight(invweight);
+            }
             let handle = world.insert_body(rb);
             if model.floor_friction.is_some() {
                 for g in &def.geoms {

@@ -229,7 +229,7 @@ fn mujoco_contacts_gain_no_energy() {
     // `MoEnv::energy` does not count, and gives it back as it rises, so `E − W` rises by up to that
     // energy. MuJoCo does the same: `scripts/agreement.py --energy` (this test's programme, numpy's
     // random actions) measures 1.75 J (Hopper), 2.21 J (Walker2d), 2.5e-5 J (HalfCheetah) for MuJoCo
-    // and 3.78, 4.28, 0.53 J for ours. Measured here (other random actions): 3.78, 2.04, 0.90 J. The
+    // and 3.52, 4.92, 1.15 J for ours. Measured here (other random actions): 3.52, 3.39, 0.55 J. The
     // bounds (about twice that) catch a contact that pumps energy, which grows without bound.
     for (name, bound) in [("hopper", 8.0), ("walker2d", 6.0), ("halfcheetah", 2.0)] {
         let worst = unpaid_energy_of(Box::new(mujoco_contacts(name)), 5_000, 0, 0x9E37_79B9_7F4A_7C15);

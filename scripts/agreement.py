@@ -251,7 +251,7 @@ class Mj:
 def run_ours(binary, robot, actions, mujoco_contacts=True):
     """One `agreement` run (one episode at most): its JSON line per step."""
     text = "\n".join(" ".join(repr(float(a)) for a in row) for row in actions) + "\n"
-    extra = ["--rapier-contacts"] if not mujoco_contacts and robot != "ant" else []
+    extra = ["--rapier-contacts"] if not mujoco_contacts else []
     p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
@@ -365,12 +365,13 @@ def burst_actions(n_act, steps, seed):
     return [list(rng.uniform(-1.0, 1.0, n_act)) if k % 50 < 10 else [0.0] * n_act for k in range(steps)]
 
 
-def largest_unpaid(episodes):
-    """Largest rise of E − W (mechanical energy minus motor work) within an episode, over its steps."""
+def largest_unpaid(episodes, skip=0):
+    """Largest rise of E − W (mechanical energy minus motor work) within an episode, over its steps
+    from step `skip` on."""
     worst = 0.0
     for balances in episodes:
         floor = math.inf
-        for b in balances:
+        for b in balances[skip:]:
             floor = min(floor, b)
             worst = max(worst, b - floor)
     return worst
@@ -399,12 +400,16 @@ def mujoco_balances(mj, actions):
                 q0 = d.qpos.copy()
                 mujoco.mj_step(m, d)
                 # qfrc_actuator of this step (constant ctrl) times the step's displacement; the planar
-                # models' qpos and qvel have the same layout.
-                work += float(d.qfrc_actuator @ (d.qpos - q0))
+                # models' qpos and qvel have the same layout, the Ant's motors drive its hinges only
+                # (qpos[7:], qvel[6:]).
+                if mj.robot == "ant":
+                    work += float(d.qfrc_actuator[6:] @ (d.qpos[7:] - q0[7:]))
+                else:
+                    work += float(d.qfrc_actuator @ (d.qpos - q0))
             probe = copy.copy(d)
             mujoco.mj_forward(m, probe)
             balances.append(float(probe.energy[0] + probe.energy[1]) - work)
-            if mj.cfg["done"](d.qpos):
+            if mj.cfg["done"](np.concatenate([d.qpos, d.qvel]) if mj.robot == "ant" else d.qpos):
                 break
         episodes.append(balances)
     return episodes
@@ -427,13 +432,16 @@ def energy_check(binary, robots, steps, seed):
     print("| robot | MuJoCo | ours, rapier's contacts | ours, MuJoCo's soft contacts |")
     print("| --- | --- | --- | --- |")
     for robot in robots:
-        if robot not in ("hopper", "walker2d", "halfcheetah"):
+        if robot not in ("hopper", "walker2d", "halfcheetah", "ant"):
             continue
         mj = Mj(robot)
         actions = burst_actions(mj.model.nu, steps, seed)
-        cells = [largest_unpaid(mujoco_balances(mj, actions))]
+        # The Ant's reset puts its ankles 30° outside their ranges; the first steps release the
+        # limits' stored energy (as in envs/tests/invariants.rs, which skips 20 steps too).
+        skip = 20 if robot == "ant" else 0
+        cells = [largest_unpaid(mujoco_balances(mj, actions), skip)]
         for contacts in (False, True):
-            cells.append(largest_unpaid(our_balances(binary, robot, actions, contacts)))
+            cells.append(largest_unpaid(our_balances(binary, robot, actions, contacts), skip))
         print(f"| {robot} | " + " | ".join(f"{c:.3g}" for c in cells) + " |")
 
 

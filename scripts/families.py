@@ -67,8 +67,11 @@ def main():
                 state = json.load(f)
             env = state["env"]
             # As `pgmorl` reads it (evolution::env_of_checkpoint): a run of the first checkpoint
-            # format on a planar robot with contacts ran with rapier's contacts.
-            if state.get("format") == "pgmorl-run-1" and env in ("hopper", "hopper-3obj", "halfcheetah", "walker2d"):
+            # format on a robot with contacts, or of the first two on the Ant, ran with rapier's
+            # contacts.
+            rigid = {"pgmorl-run-1": ("hopper", "hopper-3obj", "halfcheetah", "walker2d", "ant"),
+                     "pgmorl-run-2": ("ant",)}
+            if env in rigid.get(state.get("format"), ()):
                 env += "-rapier-contacts"
         out = os.path.join(run, "families-check")
         os.makedirs(out, exist_ok=True)

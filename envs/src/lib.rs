@@ -134,15 +134,17 @@ impl Energy {
 /// Names accepted by [`make`].
 pub const NAMES: &[&str] = &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "swimmer", "ant", "humanoid"];
 
-/// The planar robots with contacts, simulated with rapier's own contact model instead of MuJoCo's
-/// soft contacts (`PlanarEnv::set_mujoco_contacts`; `envs/README.md`, "Validation against MuJoCo"):
-/// the physics of every result committed before MuJoCo's contacts became the default, kept so that
-/// those results can be reproduced. [`make`] builds them too; they are not in [`NAMES`].
+/// The robots with contacts (the planar ones and the Ant), simulated with rapier's own contact and
+/// joint-limit models instead of MuJoCo's soft contacts and limits (`PlanarEnv::set_mujoco_contacts`;
+/// `envs/README.md`, "Validation against MuJoCo"): the physics of every result committed before
+/// MuJoCo's became the default, kept so that those results can be reproduced. [`make`] builds them
+/// too; they are not in [`NAMES`].
 pub const RAPIER_CONTACT_NAMES: &[&str] = &[
     "hopper-rapier-contacts",
     "hopper-3obj-rapier-contacts",
     "halfcheetah-rapier-contacts",
     "walker2d-rapier-contacts",
+    "ant-rapier-contacts",
 ];
 
 /// Builds an environment from its registry name (see [`NAMES`]).

@@ -67,8 +67,8 @@ fn yaw(obs: &[f32]) -> f64 {
 
 /// Runs the Ant under the constant action `a` for 500 steps and returns, over steps `from..=500`, the
 /// torso's horizontal COM drift (m), its yaw change (rad), the largest hinge-angle change (rad) and the
-/// largest kinetic energy (J).
-fn ant_hold(a: &[f32; 8], from: usize) -> (f64, f64, f64, f64) {
+/// largest kinetic energy (J), and the torso height at step 500 (m).
+fn ant_hold(a: &[f32; 8], from: usize) -> (f64, f64, f64, f64, f32) {
     let mut ant = env("ant");
     let dt = ant.spec().control_dt;
     ant.reset(0);
@@ -91,31 +91,37 @@ fn ant_hold(a: &[f32; 8], from: usize) -> (f64, f64, f64, f64) {
     let drift = (track.x - x0).hypot(track.y - y0);
     let turn = (yaw(&last) - yaw0).abs();
     let hinge = q0.iter().zip(&last[5..13]).map(|(a, b)| f64::from((a - b).abs())).fold(0.0, f64::max);
-    (drift, turn, hinge, ke)
+    (drift, turn, hinge, ke, last[0])
 }
 
 #[test]
 fn zero_action_ant_does_not_move() {
-    // MuJoCo's Ant is exactly at rest from step 10 on. Measured after the fix, steps 20–500: drift
-    // 1.1e-6 m, turn 1.5e-4°, hinges 1.8e-6 rad, kinetic energy ≤ 9e-9 J. Before it: 2.7 cm, 7.4°,
-    // 0.21 rad, 1.3e-3 J (a sustained wobble).
-    let (drift, turn, hinge, ke) = ant_hold(&[0.0; 8], 20);
-    println!(
-        "zero action, steps 20-500: drift {drift:.2e} m, turn {:.2e}°, hinges {hinge:.2e} rad, KE {ke:.2e} J",
-        turn.to_degrees()
-    );
+    // MuJoCo's Ant (PGMORL's XML, MuJoCo 4.1) does not move horizontally: its torso stays at x = y = 0
+    // (within 1e-4 m for 1e-6 reset perturbations) while it sinks from 0.565 m at step 20 to its rest
+    // at 0.3825 m by step 300, the feet slipping outwards under MuJoCo's soft friction as the ankles
+    // give way from 55° to their 30° limits. Ours, measured: drift 1.4e-6 m and turn 8e-5° over steps
+    // 20–500, at rest at 0.3825 m from step 440 (hinges still to 1e-6 rad, kinetic energy ≤ 1e-10 J).
+    // Before MuJoCo's contacts and limits: a 7° wobble (before the friction fix), then at rest from
+    // step 10 at 0.363 m. With 4 PGS iterations instead of 64 the soft contacts' rocking mode
+    // converges too slowly and the sinking Ant drifted 0.15 m sideways.
+    let (drift, turn, ..) = ant_hold(&[0.0; 8], 20);
+    println!("zero action, steps 20-500: drift {drift:.2e} m, turn {:.2e}°", turn.to_degrees());
     assert!(drift < 1e-3, "torso drifted {drift} m");
     assert!(turn < 0.5f64.to_radians(), "torso turned {}°", turn.to_degrees());
+    let (_, _, hinge, ke, height) = ant_hold(&[0.0; 8], 460);
+    println!("zero action, steps 460-500: hinges {hinge:.2e} rad, KE {ke:.2e} J, height {height:.4} m");
     assert!(hinge < 5e-3, "a hinge moved {hinge} rad");
     assert!(ke < 1e-6, "kinetic energy {ke} J");
+    assert!((height - 0.3825).abs() < 2e-3, "rests at {height} m, MuJoCo's Ant at 0.3825 m");
 }
 
 #[test]
 fn constant_action_ant_comes_to_rest() {
     // Constant actions press every joint against a limit (or balance it against the floor); the Ant must
-    // then stand still. Measured after the fix, steps 100–500, over these actions: drift ≤ 1e-5 m,
-    // turn ≤ 8e-4°, kinetic energy ≤ 2.1e-11 J. Before it (a = 0.5, the first action): 2.6 m, 46°,
-    // 0.49 J (the joints chattered at their limits).
+    // then stand still. Measured with MuJoCo's soft contacts and limits, steps 100–500, over these
+    // actions: drift ≤ 3e-5 m, turn ≤ 8e-5°, kinetic energy ≤ 7.5e-11 J (with rapier's: ≤ 1e-5 m,
+    // 8e-4°, 2.1e-11 J). Before the limit fix (a = 0.5, the first action): 2.6 m, 46°, 0.49 J (the
+    // joints chattered at their limits).
     let mut rng = Rng(0x5EED);
     let mut actions: Vec<[f32; 8]> = [0.5, -0.5, 1.0, -1.0, 0.25].iter().map(|&u| [u; 8]).collect();
     for _ in 0..3 {
@@ -124,7 +130,7 @@ fn constant_action_ant_comes_to_rest() {
         actions.push(a);
     }
     for a in &actions {
-        let (drift, turn, _, ke) = ant_hold(a, 100);
+        let (drift, turn, _, ke, _) = ant_hold(a, 100);
         println!("action {a:?}, steps 100-500: drift {drift:.2e} m, turn {:.2e}°, KE {ke:.2e} J", turn.to_degrees());
         assert!(drift < 1e-3, "{a:?}: torso drifted {drift} m after step 100");
         assert!(turn < 0.5f64.to_radians(), "{a:?}: torso turned {}° after step 100", turn.to_degrees());
@@ -192,17 +198,18 @@ fn no_energy_from_contacts_or_limits() {
     // penetrating body back out. (1) The Ant pressed against its limits by constant actions, from step
     // 20 on: measured after the fix ≤ 3.4e-5 J; before it 0.14–1.5 J (the limits released and re-caught
     // the joints every other step). (2) Long runs of random-action bursts (10 steps) each followed by 40
-    // passive steps, seven seeds measured: Ant ≤ 1.5e-2 J (before the fix 2.8e-2 J on this seed),
-    // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J with rapier's contacts (the planar robots are unchanged
-    // by the fix: their bound is a regression guard; their default, MuJoCo's soft contacts, stores
-    // elastic energy and is checked in `mujoco_contacts_gain_no_energy`).
+    // passive steps: the Ant with MuJoCo's soft contacts and limits 8.6e-2 J on this seed, 0.15 J on
+    // `scripts/agreement.py --energy`'s, where MuJoCo's own Ant gains 2.67 J (its soft contacts and
+    // limits store elastic energy; with rapier's contacts ours gained ≤ 1.5e-2 J over seven seeds);
+    // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J with rapier's contacts over seven seeds (a regression
+    // guard; their default, MuJoCo's soft contacts, is checked in `mujoco_contacts_gain_no_energy`).
     for a in [0.5f32, -1.0, 0.25] {
         let worst = ant_hold_unpaid(&[a; 8], 20);
         println!("ant held by {a}: largest unpaid energy gain {worst:.2e} J");
         assert!(worst < 1e-3, "ant held by {a}: gained {worst} J not done by the motors");
     }
     for (name, skip, bound) in
-        [("ant", 20, 0.1), ("walker2d-rapier-contacts", 0, 1.0), ("halfcheetah-rapier-contacts", 0, 2.0)]
+        [("ant", 20, 0.5), ("walker2d-rapier-contacts", 0, 1.0), ("halfcheetah-rapier-contacts", 0, 2.0)]
     {
         let worst = unpaid_energy(name, 5_000, skip, 0x9E37_79B9_7F4A_7C15);
         println!("{name}: largest unpaid energy gain {worst:.2e} J over 5000 steps");
@@ -229,8 +236,9 @@ fn mujoco_contacts_gain_no_energy() {
     // `MoEnv::energy` does not count, and gives it back as it rises, so `E − W` rises by up to that
     // energy. MuJoCo does the same: `scripts/agreement.py --energy` (this test's programme, numpy's
     // random actions) measures 1.75 J (Hopper), 2.21 J (Walker2d), 2.5e-5 J (HalfCheetah) for MuJoCo
-    // and 3.52, 4.92, 1.15 J for ours. Measured here (other random actions): 3.52, 3.39, 0.55 J. The
-    // bounds (about twice that) catch a contact that pumps energy, which grows without bound.
+    // and 3.43, 2.04, 0.68 J for ours (with MuJoCo's soft limits; 3.52, 4.92, 1.15 J with hard ones).
+    // Measured here (other random actions): 3.43, 2.79, 0.32 J. The bounds (about twice that) catch a
+    // contact that pumps energy, which grows without bound.
     for (name, bound) in [("hopper", 8.0), ("walker2d", 6.0), ("halfcheetah", 2.0)] {
         let worst = unpaid_energy_of(Box::new(mujoco_contacts(name)), 5_000, 0, 0x9E37_79B9_7F4A_7C15);
         println!("{name}, MuJoCo contacts: largest unpaid energy gain {worst:.2e} J over 5000 steps");

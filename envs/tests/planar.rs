@@ -352,12 +352,16 @@ fn agrees_with_mujoco_on_scripted_rollouts() {
     }
     // Walker2d alternating gait for 200 steps: MuJoCo survives and ends at x = 0.41 (0.41–0.47 from reset
     // perturbations of 1e-6 to 2e-5); checked from three resets so that the comparison cannot rest on
-    // one lucky trajectory. With rapier's contacts (0.13–0.34 m); with MuJoCo's, the default, ours
-    // walks twice MuJoCo's distance (0.83–0.85 m) and falls at steps 184–193 (envs/README.md).
-    for noise in [0.0, 1e-5, 2e-5] {
-        let (n, _, x, _) = gait_from("walker2d-rapier-contacts", noise, 200, walker_gait);
-        assert_eq!(n, 200, "walker2d fell (reset noise {noise})");
-        close(x, 0.43, 0.22, "walker2d gait x");
+    // one lucky trajectory. With MuJoCo's contacts and soft limits, the default, ours ends at 0.20–0.36 m
+    // here (0.18–0.36 m over 10 resets of `agreement --reset-noise`), never falling; with rapier's
+    // contacts and limits at 0.25–0.31 m. (MuJoCo's contacts with hard limits, session 11: 0.83–0.85 m,
+    // falling at steps 184–193.)
+    for (name, tol) in [("walker2d", 0.25), ("walker2d-rapier-contacts", 0.22)] {
+        for noise in [0.0, 1e-5, 2e-5] {
+            let (n, _, x, _) = gait_from(name, noise, 200, walker_gait);
+            assert_eq!(n, 200, "{name} fell (reset noise {noise})");
+            close(x, 0.43, tol, &format!("{name} gait x"));
+        }
     }
     // HalfCheetah, u_k = sin(0.5 t + k) for 100 steps (no termination in Gymnasium; PGMORL's 50° rule is
     // bypassed by reading the state from a fresh env stepped without stopping): MuJoCo flips onto its
@@ -423,7 +427,9 @@ fn check_agreement(cases: &[(&str, &str, usize, [f32; 2])], mujoco_contacts: boo
         e.set_reset_noise(0.0, 0.0);
         e.set_mujoco_contacts(mujoco_contacts);
         e.reset(0);
-        let (n_act, dt) = (e.spec().act_dim, f64::from(e.spec().control_dt));
+        // The suite's control dt is MuJoCo's exact `timestep·frame_skip` (0.008, not the f32 0.008 widened).
+        let dt = (f64::from(e.spec().control_dt) * 1e6).round() / 1e6;
+        let n_act = e.spec().act_dim;
         let action = |k: usize| -> Vec<f32> {
             match program {
                 "still" => vec![0.0; n_act],

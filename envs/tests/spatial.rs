@@ -158,3 +158,35 @@ fn humanoid_without_torque_has_no_energy_cost_and_falls() {
 fn unknown_names_are_rejected() {
     assert!(matches!(make("ant-3d"), Err(EnvError::UnknownEnv { .. })));
 }
+
+/// The torso height (m) of the Ant `name` after 500 steps of the constant action `u` on every actuator.
+fn ant_rest_height(name: &str, u: f32) -> f32 {
+    let mut ant = env(name);
+    ant.reset(0);
+    let mut last = Vec::new();
+    for _ in 0..500 {
+        last = match ant.step(&[u; 8]) {
+            Ok(s) => s.obs,
+            Err(e) => panic!("{e}"),
+        };
+    }
+    last[0]
+}
+
+/// With MuJoCo's soft contacts (their 0.02 m summed margin, the pyramid's edges) and soft limits, the
+/// default, the Ant comes to rest at MuJoCo's own heights (PGMORL's XML, MuJoCo 4.1, the agreement
+/// suite's deterministic reset: 0.3825 m without action, 0.5221 / 0.5220 m under constant ±0.5 / ±1,
+/// where the limits hold every joint); `ant-rapier-contacts`, rapier's contacts and limits, about 2 cm
+/// lower (0.3627, 0.5024 m), the physics of the results committed before.
+#[test]
+fn ant_rests_at_mujocos_heights() {
+    for (u, mujoco) in [(0.0, 0.3825), (0.5, 0.5221), (1.0, 0.5220), (-1.0, 0.5220)] {
+        let ours = ant_rest_height("ant", u);
+        assert!((ours - mujoco).abs() < 1e-3, "action {u}: rests at {ours} m, MuJoCo's Ant at {mujoco} m");
+        let rigid = ant_rest_height("ant-rapier-contacts", u);
+        assert!((rigid - (mujoco - 0.02)).abs() < 2e-3, "action {u}: ant-rapier-contacts rests at {rigid} m");
+    }
+    let rigid = env("ant-rapier-contacts");
+    assert_eq!(rigid.spec().name, "ant-rapier-contacts");
+    assert_eq!((rigid.spec().obs_dim, rigid.spec().act_dim), (27, 8));
+}

@@ -133,8 +133,9 @@ fn relative_error(achieved: &[f64], predicted: &[f32]) -> f64 {
 /// anchor's objectives the mean of 30 evaluation episodes) keeps its promise on the simulated Hopper:
 /// at the ray through each anchor and through the midpoint of each segment, the objectives achieved
 /// over 5 episodes (other seeds than the export's) are within 5 % (Euclidean, relative) of what the
-/// file predicts there (measured with the committed file, trained with MuJoCo's contacts: 0.19–3.84 %
-/// over its 11 preferences, 7 anchors and 4 segments; `pgmorl
+/// file predicts there (measured with the committed file, trained with MuJoCo's contacts and
+/// exported with `--max-spread 3`: 0.39–1.80 % over its 7 preferences, 5 anchors and 2 segments;
+/// with every anchor kept, one that falls now and then missed by 7.7 %; `pgmorl
 /// verify` prints the same kind of table for any file). A preference switch in the
 /// middle of an episode moves the controller to the other end of the front without a fault.
 #[test]

@@ -433,29 +433,55 @@ pub struct RunState {
     pub finished: bool,
 }
 
-/// `pgmorl-run-2` since the planar robots' plain names simulate MuJoCo's soft contacts; a run-1
-/// checkpoint was made with rapier's contacts ([`env_of_checkpoint`]).
-const STATE_FORMAT: &str = "pgmorl-run-2";
-const STATE_FORMAT_RAPIER_CONTACTS: &str = "pgmorl-run-1";
+/// `pgmorl-run-3` since the Ant simulates MuJoCo's soft contacts and limits, `pgmorl-run-2`
+/// since the planar robots did; a checkpoint of an earlier format ran with rapier's contacts on
+/// those robots ([`env_of_checkpoint`]).
+const STATE_FORMAT: &str = "pgmorl-run-3";
+
+/// The robots whose plain name simulated rapier's contacts in a checkpoint of `format`.
+fn rapier_contact_robots(format: &str) -> &'static [&'static str] {
+    match format {
+        "pgmorl-run-1" => &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "ant"],
+        "pgmorl-run-2" => &["ant"],
+        _ => &[],
+    }
+}
 
 /// The environment a checkpoint's run is on, from its `format` and `env` fields: a run of format
 /// `pgmorl-run-1` (before MuJoCo's soft contacts became the planar robots' default) on `hopper`,
-/// `hopper-3obj`, `halfcheetah` or `walker2d` ran with rapier's contacts, registered now as
+/// `hopper-3obj`, `halfcheetah` or `walker2d`, or of `pgmorl-run-1` or `pgmorl-run-2` on `ant`
+/// (before they became the Ant's), ran with rapier's contacts, registered now as
 /// `hopper-rapier-contacts` and so on, so resuming, forking or exporting it keeps its physics.
 pub fn env_of_checkpoint(format: &str, env: &str) -> String {
     let rigid = format!("{env}{}", pgmorl_envs::RAPIER_CONTACTS_SUFFIX);
-    if format == STATE_FORMAT_RAPIER_CONTACTS && pgmorl_envs::RAPIER_CONTACT_NAMES.contains(&rigid.as_str()) {
+    if rapier_contact_robots(format).contains(&env) && pgmorl_envs::RAPIER_CONTACT_NAMES.contains(&rigid.as_str()) {
         rigid
     } else {
         env.to_owned()
     }
 }
 
+/// What of the physics a run of checkpoint `format` on `env` (as [`env_of_checkpoint`] names it)
+/// ran with and no registry name keeps: `pgmorl-run-2`'s planar robots had MuJoCo's contacts with
+/// rapier's hard joint limits (Walker2d, HalfCheetah) and the Hopper a 0.001 m contact margin.
+pub fn physics_change(format: &str, env: &str) -> Option<String> {
+    let what = match env {
+        "walker2d" | "halfcheetah" => "rapier's hard joint limits; it goes on with MuJoCo's soft limits",
+        "hopper" | "hopper-3obj" => "a 0.001 m contact margin; it goes on with MuJoCo's summed 0.002 m",
+        _ => return None,
+    };
+    (format == "pgmorl-run-2").then(|| format!("checkpoint format {format}: {env} ran with {what}, its default now"))
+}
+
 impl RunState {
     /// Brings a checkpoint of an earlier format to this one (see [`env_of_checkpoint`]).
     pub(crate) fn upgrade(&mut self) {
-        if self.format == STATE_FORMAT_RAPIER_CONTACTS {
-            self.env = env_of_checkpoint(&self.format, &self.env);
+        if matches!(self.format.as_str(), "pgmorl-run-1" | "pgmorl-run-2") {
+            let env = env_of_checkpoint(&self.format, &self.env);
+            if let Some(change) = physics_change(&self.format, &env) {
+                self.warnings.push(change);
+            }
+            self.env = env;
             self.format = STATE_FORMAT.into();
         }
     }

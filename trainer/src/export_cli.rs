@@ -49,6 +49,8 @@ struct Sidecar<'a> {
     simplex_tolerance: f64,
     /// How many times a simplex that misses is split at its edges' midpoints, at most.
     refine_depth: usize,
+    /// Points whose episodes spread more than this (‖sd‖/‖mean‖) were dropped; `null`: no limit.
+    max_spread: Option<f64>,
     /// Midpoints measured and admitted to the front (the file holds those a kept simplex uses).
     blends_measured: usize,
     simplices: Vec<SidecarSimplex>,
@@ -136,6 +138,7 @@ fn midpoint(
     env: &mut dyn MoEnv,
     episodes: usize,
     seed: u64,
+    max_spread: Option<f64>,
 ) -> Result<Option<usize>> {
     let (a, b) = (&nodes[f][u], &nodes[f][v]);
     let record: Vec<f32> = a.record.iter().zip(&b.record).map(|(x, y)| 0.5 * x + 0.5 * y).collect();
@@ -149,12 +152,15 @@ fn midpoint(
     let clash = nodes.iter().flatten().any(|n| {
         metrics::dominates(&n.row.objectives, &objectives) || metrics::dominates(&objectives, &n.row.objectives)
     });
+    let scattered = max_spread.is_some_and(|limit| spread(&objectives, &sd) > limit);
     println!(
         "    midpoint of {} and {}: {}{}",
         fmt_vertex(&a.row.blend_of),
         fmt_vertex(&b.row.blend_of),
         fmt_pm(&objectives, &sd),
-        if clash {
+        if scattered {
+            ": its episodes spread more than --max-spread"
+        } else if clash {
             ": not on the front (dominated, or dominating a point of it)"
         } else if !between {
             ": not between its ends"
@@ -162,7 +168,7 @@ fn midpoint(
             ""
         }
     );
-    if clash || !between {
+    if scattered || clash || !between {
         return Ok(None);
     }
     let mut blend_of: Vec<(u64, f64)> = Vec::new();
@@ -218,6 +224,14 @@ pub struct FromRun<'a> {
     pub simplex_tolerance: f64,
     /// How many times a simplex that misses is split at its edges' midpoints, at most.
     pub refine_depth: usize,
+    /// Largest relative spread ‖sd‖/‖mean‖ (a fraction) of a point's episodes; `None`: no limit.
+    pub max_spread: Option<f64>,
+}
+
+/// ‖sd‖ / ‖mean‖ of a point's objectives over its episodes.
+fn spread(mean: &[f64], sd: &[f64]) -> f64 {
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    norm(sd) / norm(mean).max(f64::MIN_POSITIVE)
 }
 
 pub fn from_run(args: FromRun<'_>) -> Result<()> {
@@ -291,8 +305,12 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         measured.push(members);
     }
 
-    // Only non-dominated anchors, by the measured objectives over the whole file.
-    let all: Vec<Vec<f64>> = measured.iter().flatten().map(|a| a.row.objectives.clone()).collect();
+    // Only reliable (`--max-spread`) and non-dominated anchors, by the measured objectives over
+    // the whole file; an unreliable anchor's mean dominates nothing.
+    let unreliable =
+        |row: &SidecarAnchor| args.max_spread.is_some_and(|limit| spread(&row.objectives, &row.sd) > limit);
+    let all: Vec<Vec<f64>> =
+        measured.iter().flatten().filter(|a| !unreliable(&a.row)).map(|a| a.row.objectives.clone()).collect();
     let mut dropped = Vec::new();
     // The file's families as nodes (the kept anchors, later also measured blends) and simplices
     // over them (family-local node indices).
@@ -302,6 +320,17 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         let mut local = vec![None; members.len()];
         let mut kept = Vec::new();
         for (i, a) in members.iter().enumerate() {
+            if unreliable(&a.row) {
+                println!(
+                    "  dropped family {} policy {}: its episodes spread {:.1} % (--max-spread; measured {})",
+                    a.family,
+                    a.policy_id,
+                    100.0 * spread(&a.row.objectives, &a.row.sd),
+                    fmt_pm(&a.row.objectives, &a.row.sd)
+                );
+                dropped.push(a.row.clone());
+                continue;
+            }
             if all.iter().any(|o| metrics::dominates(o, &a.row.objectives)) {
                 println!(
                     "  dropped family {} policy {}: dominated (measured {})",
@@ -400,8 +429,17 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
                     let mid = match midpoints.get(&key) {
                         Some(&mid) => mid,
                         None => {
-                            let mid =
-                                midpoint(&mut nodes, f, key, m, &shape, env_for_blends.as_mut(), args.episodes, seed)?;
+                            let mid = midpoint(
+                                &mut nodes,
+                                f,
+                                key,
+                                m,
+                                &shape,
+                                env_for_blends.as_mut(),
+                                args.episodes,
+                                seed,
+                                args.max_spread,
+                            )?;
                             midpoints.insert(key, mid);
                             mid
                         }
@@ -493,6 +531,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
         dropped,
         simplex_tolerance: args.simplex_tolerance,
         refine_depth: args.refine_depth,
+        max_spread: args.max_spread,
         blends_measured: nodes.iter().flatten().filter(|n| n.row.policy.is_none()).count(),
         simplices: checked,
     };
@@ -501,12 +540,13 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
     export::write_atomically(&side, json.as_bytes()).with_context(|| format!("writing {}", side.display()))?;
     let origin = vec![0.0; m];
     println!(
-        "family file written to {}: {} families, {} anchors ({} of them measured blends; {} dropped as dominated), {} simplices ({left_out} left out: blend error above {:.1} %), {} bytes; hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
+        "family file written to {}: {} families, {} anchors ({} of them measured blends; {} dropped as dominated{}), {} simplices ({left_out} left out: blend error above {:.1} %), {} bytes; hypervolume {:.4e} (reference point 0), sparsity {:.4e}",
         args.out.display(),
         families.len(),
         points.len(),
         sidecar.anchors.iter().filter(|a| a.policy.is_none()).count(),
         sidecar.dropped.len(),
+        if args.max_spread.is_some() { " or spread" } else { "" },
         families.iter().map(|f| f.simplices.len()).sum::<usize>(),
         100.0 * args.simplex_tolerance,
         bytes.len(),

@@ -125,7 +125,7 @@ enum Command {
     },
     /// Train one policy for one weight with MOPG (multi-objective PPO).
     Mopg {
-        /// Environment name (see `pgmorl_envs::NAMES`; the planar robots simulate MuJoCo's soft contacts, `pgmorl_envs::RAPIER_CONTACT_NAMES` rapier's, e.g. hopper-rapier-contacts; `point-mass` for the test problem).
+        /// Environment name (see `pgmorl_envs::NAMES`; the planar robots and the Ant simulate MuJoCo's soft contacts and limits, `pgmorl_envs::RAPIER_CONTACT_NAMES` rapier's, e.g. hopper-rapier-contacts; `point-mass` for the test problem).
         #[arg(long)]
         env: String,
         /// Weight ω, comma-separated, one component per objective (normalised to sum 1).
@@ -204,6 +204,12 @@ enum Command {
         /// (0: never; each split measures a blend per edge as a point of the front).
         #[arg(long, default_value_t = 2, conflicts_with = "families")]
         refine_depth: usize,
+        /// With RUN: drop every anchor (and measured blend) whose episodes spread more than this,
+        /// in per cent: ‖standard deviation‖ / ‖mean‖ of its objectives over --episodes. A policy
+        /// that now and then falls keeps a mean no single episode delivers; a robot wants points
+        /// whose promise holds episode by episode. Default: no limit.
+        #[arg(long, conflicts_with = "families")]
+        max_spread: Option<f64>,
     },
     /// Check a family file's promise: run the runtime's blended policy at points sampled along
     /// the continuous front, at the anchors (the noise floor) and across families, and report the
@@ -412,10 +418,16 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
             noisy_reset,
             simplex_tolerance,
             refine_depth,
+            max_spread,
             ..
         } => {
             if !(simplex_tolerance.is_finite() && simplex_tolerance >= 0.0) {
                 return Err(usage(format!("--simplex-tolerance {simplex_tolerance}: expected a percentage ≥ 0")));
+            }
+            if let Some(p) = max_spread
+                && !(p.is_finite() && p > 0.0)
+            {
+                return Err(usage(format!("--max-spread {p}: expected a percentage > 0")));
             }
             let simplex_tolerance = simplex_tolerance / 100.0;
             export_cli::from_run(export_cli::FromRun {
@@ -430,6 +442,7 @@ fn run(cli: Cli) -> Result<std::process::ExitCode> {
                 },
                 simplex_tolerance,
                 refine_depth,
+                max_spread: max_spread.map(|p| p / 100.0),
             })?
         }
         Command::Export { env, families, out, pareto, .. } => {

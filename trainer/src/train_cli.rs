@@ -17,7 +17,7 @@ use crate::{make_env, usage};
 /// The command line of `pgmorl train`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Environment name (see `pgmorl_envs::NAMES`; the planar robots simulate MuJoCo's soft contacts, `pgmorl_envs::RAPIER_CONTACT_NAMES` rapier's, e.g. hopper-rapier-contacts; `point-mass` for the test problem).
+    /// Environment name (see `pgmorl_envs::NAMES`; the planar robots and the Ant simulate MuJoCo's soft contacts and limits, `pgmorl_envs::RAPIER_CONTACT_NAMES` rapier's, e.g. hopper-rapier-contacts; `point-mass` for the test problem).
     #[arg(long, required_unless_present_any = ["resume", "from_warmup"])]
     pub env: Option<String>,
     /// Task selection: pgmorl, ra, pfa (2 objectives), moead or random.
@@ -108,7 +108,12 @@ pub fn run(args: Args) -> Result<ExitCode> {
             let env =
                 v["env"].as_str().ok_or_else(|| usage(format!("{flag} {}: checkpoint without env", dir.display())))?;
             // A run made before MuJoCo's contacts became the default keeps rapier's.
-            pgmorl_trainer::evolution::env_of_checkpoint(v["format"].as_str().unwrap_or_default(), env)
+            let format = v["format"].as_str().unwrap_or_default();
+            let env = pgmorl_trainer::evolution::env_of_checkpoint(format, env);
+            if let Some(change) = pgmorl_trainer::evolution::physics_change(format, &env) {
+                eprintln!("warning: {flag} {}: {change}", dir.display());
+            }
+            env
         }
         (None, Some(env)) => env.clone(),
         (None, None) => return Err(usage("--env is required (or --resume DIR)")),

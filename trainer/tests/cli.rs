@@ -292,6 +292,60 @@ fn export_of_an_analysed_run_keeps_its_promises() {
         let o = pgmorl(&["export", run_s, "--out", file_s, "--simplex-tolerance", bad]);
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     }
+    // `--max-spread`: an anchor whose episodes spread more (‖sd‖/‖mean‖) is dropped, and dominates
+    // nothing; the others stay. Five episodes each, the limit halfway between the extremes.
+    let spread_of = |row: &serde_json::Value| {
+        let norm = |k: &str| row[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap().powi(2)).sum::<f64>().sqrt();
+        norm("sd") / norm("objectives")
+    };
+    let wide = dir.join("wide.pgmf");
+    let o = pgmorl(&["export", run_s, "--out", wide.to_str().unwrap(), "--episodes", "5", "--simplex-tolerance", "0"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let wide_side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("wide.pgmf.json")).unwrap()).unwrap();
+    assert!(wide_side["max_spread"].is_null());
+    let spreads: Vec<(u64, f64)> = wide_side["anchors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(wide_side["dropped"].as_array().unwrap())
+        .map(|r| (r["policy"].as_u64().unwrap(), spread_of(r)))
+        .collect();
+    let (lo, hi) = spreads.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &(_, s)| (lo.min(s), hi.max(s)));
+    assert!(hi > lo, "five noisy episodes spread: {spreads:?}");
+    let limit = 0.5 * (lo + hi);
+    let tight = dir.join("tight.pgmf");
+    let o = pgmorl(&[
+        "export",
+        run_s,
+        "--out",
+        tight.to_str().unwrap(),
+        "--episodes",
+        "5",
+        "--simplex-tolerance",
+        "0",
+        "--max-spread",
+        &(100.0 * limit).to_string(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let tight_side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("tight.pgmf.json")).unwrap()).unwrap();
+    assert!((tight_side["max_spread"].as_f64().unwrap() - limit).abs() < 1e-12);
+    let kept: Vec<u64> =
+        tight_side["anchors"].as_array().unwrap().iter().map(|r| r["policy"].as_u64().unwrap()).collect();
+    assert!(!kept.is_empty());
+    for &(id, s) in &spreads {
+        if s > limit {
+            assert!(!kept.contains(&id), "policy {id} spreads {s} > {limit} and is kept");
+        }
+    }
+    for row in tight_side["anchors"].as_array().unwrap() {
+        assert!(spread_of(row) <= limit, "{row}");
+    }
+    for bad in ["0", "-1", "nan"] {
+        let o = pgmorl(&["export", run_s, "--out", file_s, "--max-spread", bad]);
+        assert_eq!(o.status.code(), Some(2), "--max-spread {bad}: {}", text(&o));
+    }
     let o = pgmorl(&["export", run_s, "--out", file_s, "--deterministic-reset", "--noisy-reset"]);
     assert_eq!(o.status.code(), Some(2), "one reset or the other: {}", text(&o));
     // The point mass has no deterministic reset: its run is exported from the noisy one either way.

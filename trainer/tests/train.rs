@@ -477,9 +477,9 @@ fn evaluation_from_the_deterministic_reset_is_the_same_for_every_seed() {
 }
 
 /// A checkpoint of the first format was made before MuJoCo's soft contacts became the planar
-/// robots' default: reading it names its robot's `-rapier-contacts` environment, the physics it ran
-/// with, so that resuming or exporting it keeps them; newer checkpoints and robots without contacts
-/// keep their names.
+/// robots' default, one of the first two before they became the Ant's: reading it names its robot's
+/// `-rapier-contacts` environment, the physics it ran with, so that resuming or exporting it keeps
+/// them; newer checkpoints and robots without contacts keep their names.
 #[test]
 fn a_run_made_with_rapier_contacts_keeps_them() {
     use pgmorl_trainer::evolution::env_of_checkpoint;
@@ -489,23 +489,42 @@ fn a_run_made_with_rapier_contacts_keeps_them() {
         ("pgmorl-run-1", "walker2d", "walker2d-rapier-contacts"),
         ("pgmorl-run-1", "halfcheetah", "halfcheetah-rapier-contacts"),
         ("pgmorl-run-1", "swimmer", "swimmer"),
-        ("pgmorl-run-1", "ant", "ant"),
+        ("pgmorl-run-1", "ant", "ant-rapier-contacts"),
+        ("pgmorl-run-1", "humanoid", "humanoid"),
         ("pgmorl-run-1", "point-mass", "point-mass"),
         ("pgmorl-run-2", "hopper", "hopper"),
+        ("pgmorl-run-2", "ant", "ant-rapier-contacts"),
+        ("pgmorl-run-2", "swimmer", "swimmer"),
+        ("pgmorl-run-3", "ant", "ant"),
+        ("pgmorl-run-3", "hopper", "hopper"),
     ] {
         assert_eq!(env_of_checkpoint(format, env), want, "{format} {env}");
     }
     let dir = scratch("run-1");
     let s = train(&dir, Algo::Pgmorl, 3, TrainConfig::for_env("point-mass"));
-    assert_eq!(s.format, "pgmorl-run-2");
+    assert_eq!(s.format, "pgmorl-run-3");
     let path = dir.join("checkpoint.json");
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    for (env, want) in [("hopper", "hopper-rapier-contacts"), ("swimmer", "swimmer")] {
-        v["format"] = "pgmorl-run-1".into();
+    for (format, env, want) in [
+        ("pgmorl-run-1", "hopper", "hopper-rapier-contacts"),
+        ("pgmorl-run-1", "swimmer", "swimmer"),
+        ("pgmorl-run-2", "ant", "ant-rapier-contacts"),
+        ("pgmorl-run-2", "hopper", "hopper"),
+        ("pgmorl-run-2", "walker2d", "walker2d"),
+    ] {
+        v["format"] = format.into();
         v["env"] = env.into();
         std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
         let state = pgmorl_trainer::run_dir::RunDir::open(&dir).unwrap().read_checkpoint().unwrap();
-        assert_eq!((state.format.as_str(), state.env.as_str()), ("pgmorl-run-2", want));
+        assert_eq!((state.format.as_str(), state.env.as_str()), ("pgmorl-run-3", want));
+        // A run-2 Walker2d had MuJoCo's contacts with hard limits, a run-2 Hopper a smaller margin,
+        // which no name keeps: a warning.
+        let warned = state.warnings.iter().find(|w| w.contains("its default now"));
+        match (format, env) {
+            ("pgmorl-run-2", "walker2d") => assert!(warned.is_some_and(|w| w.contains("hard joint limits"))),
+            ("pgmorl-run-2", "hopper") => assert!(warned.is_some_and(|w| w.contains("0.001 m contact margin"))),
+            _ => assert!(warned.is_none(), "{format} {env}: {warned:?}"),
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

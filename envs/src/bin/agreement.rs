@@ -15,8 +15,8 @@
 //! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation). `--reset-noise P` (planar robots only)
 //! starts from `qpos` perturbed by U(±P) instead, drawn from `--seed S` (default 0), for our own
 //! sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
-//! HalfCheetah, for instance). `--rapier-contacts` (planar robots only) simulates the contacts with
-//! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`). Bad arguments or input: one error line on stderr and exit status 2.
+//! HalfCheetah, for instance). `--rapier-contacts` simulates the contacts with
+//! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`; the Ant: `ant-rapier-contacts`). Bad arguments or input: one error line on stderr and exit status 2.
 
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
@@ -99,16 +99,14 @@ fn run(args: &Args) -> Result<(), String> {
             Driven::Planar(Box::new(e))
         }
         Err(_) => {
-            let mut env = make(&args.env).map_err(|e| e.to_string())?;
-            if args.env != "ant" {
+            if args.env != "ant" && args.env != "ant-rapier-contacts" {
                 return Err(format!("environment {:?} is not supported here (planar robots and ant)", args.env));
             }
             if args.noise != 0.0 {
                 return Err("--reset-noise is for the planar robots only".to_owned());
             }
-            if args.rapier_contacts {
-                return Err("--rapier-contacts is for the planar robots only".to_owned());
-            }
+            let name = if args.rapier_contacts { "ant-rapier-contacts" } else { args.env.as_str() };
+            let mut env = make(name).map_err(|e| e.to_string())?;
             // PGMORL's Ant resets deterministically; so does ours (the seed is unused).
             env.set_deterministic_reset();
             env.reset(0);

@@ -26,8 +26,8 @@ pub enum PlanarKind {
     Swimmer,
 }
 
-/// The suffix of the registry names whose robots use rapier's own contact model instead of MuJoCo's
-/// soft contacts ([`PlanarEnv::set_mujoco_contacts`]): `hopper-rapier-contacts` and so on (see
+/// The suffix of the registry names whose robots use rapier's own contact and limit models instead of
+/// MuJoCo's soft ones ([`PlanarEnv::set_mujoco_contacts`]): `hopper-rapier-contacts` and so on (see
 /// [`crate::RAPIER_CONTACT_NAMES`]), the physics of every result committed before MuJoCo's contacts
 /// became the default.
 pub const RAPIER_CONTACTS_SUFFIX: &str = "-rapier-contacts";
@@ -186,8 +186,10 @@ impl PlanarEnv {
 
     /// Whether the robot–floor contacts follow MuJoCo's soft contact model (the XML's `solref`,
     /// `solimp`, `margin`, `condim 3` pyramidal friction; the vendored rapier's
-    /// `IntegrationParameters::mujoco_contacts`), the default, or rapier's own (`false`): with
-    /// MuJoCo's the agreement suite's rows match MuJoCo far more closely (`envs/README.md`). The
+    /// `IntegrationParameters::mujoco_contacts`) and the joint limits MuJoCo's soft limits
+    /// (`solreflimit`, `solimplimit`; `IntegrationParameters::mujoco_limits`), the default, or
+    /// rapier's own contacts and limits (`false`): with MuJoCo's the agreement suite's rows match
+    /// MuJoCo far more closely (`envs/README.md`). The
     /// registry names with [`RAPIER_CONTACTS_SUFFIX`] build robots with rapier's; `spec().name`
     /// follows the setting, so a run records which physics it used. Takes effect at the next
     /// [`MoEnv::reset`]; no effect on the Swimmer (no contacts).

@@ -86,12 +86,20 @@ pub(crate) struct Model {
     /// body without its own in [`Model::body_invweight`]),
     /// `None` for a robot without contacts.
     pub contacts: Option<MujocoContacts>,
-    /// Simulate the contacts with `contacts` (MuJoCo's soft model) instead of rapier's.
+    /// Simulate the contacts with `contacts` (MuJoCo's soft model) and the limits with `limits`
+    /// instead of rapier's contacts and limits.
     pub mujoco_contacts: bool,
     /// MuJoCo's `body_invweight0` of each body, in [`Model::bodies`] order (read from MuJoCo on
     /// PGMORL's XML): the regularisation of that body's contacts with MuJoCo's model; empty for a
     /// robot without contacts.
     pub body_invweight: Vec<f32>,
+    /// MuJoCo's soft joint limits (`solreflimit`, `solimplimit`, the joints' `margin`; `invweight`
+    /// unused), applied with [`Model::mujoco_contacts`] to the multibody robots' limited hinges;
+    /// `None` for a robot without limits.
+    pub limits: Option<MujocoContacts>,
+    /// MuJoCo's `dof_invweight0` of each body's hinge, in [`Model::bodies`] order (the root's entry
+    /// unused; read from MuJoCo on PGMORL's XML); empty for a robot without limits.
+    pub dof_invweight: Vec<f32>,
 }
 
 /// Mass, centre of mass and inertia about the hinge axis of one body.
@@ -231,12 +239,15 @@ pub(crate) fn hopper() -> Model {
             timeconst: 0.02,
             dampratio: 1.0,
             solimp: [0.8, 0.8, 0.01, 0.5, 2.0],
-            margin: 0.001,
+            margin: 0.002,
             invweight: 0.067,
         }),
         mujoco_contacts: true,
         // torso, thigh, leg, foot.
         body_invweight: vec![0.0849, 0.0519, 0.0496, 0.0669],
+        // PGMORL's Hopper joints are unlimited.
+        limits: None,
+        dof_invweight: Vec::new(),
         fluid: None,
     }
 }
@@ -308,6 +319,15 @@ pub(crate) fn walker2d() -> Model {
         mujoco_contacts: true,
         // torso, then thigh, leg, foot of the right and of the left leg.
         body_invweight: vec![0.0573, 0.041, 0.0425, 0.0917, 0.041, 0.0425, 0.0917],
+        // MuJoCo's defaults: solreflimit .02 1, solimplimit .9 .95 .001 .5 2, joint margin 0.
+        limits: Some(MujocoContacts {
+            timeconst: 0.02,
+            dampratio: 1.0,
+            solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
+            margin: 0.0,
+            invweight: 8.82332,
+        }),
+        dof_invweight: vec![0.0, 8.82332, 6.78664, 12.97445, 8.82332, 6.78664, 12.97445],
         fluid: None,
     }
 }
@@ -407,6 +427,15 @@ pub(crate) fn halfcheetah() -> Model {
         mujoco_contacts: true,
         // torso, bthigh, bshin, bfoot, fthigh, fshin, ffoot.
         body_invweight: vec![0.0642, 0.0969, 0.1272, 0.2437, 0.0815, 0.132, 0.2661],
+        // The joints' default class: solreflimit .02 1, solimplimit 0 .8 .03, margin 0.
+        limits: Some(MujocoContacts {
+            timeconst: 0.02,
+            dampratio: 1.0,
+            solimp: [0.0, 0.8, 0.03, 0.5, 2.0],
+            margin: 0.0,
+            invweight: 2.72979,
+        }),
+        dof_invweight: vec![0.0, 2.72979, 5.89325, 8.89488, 3.08139, 6.8828, 9.46813],
         fluid: None,
     }
 }
@@ -460,6 +489,9 @@ pub(crate) fn swimmer() -> Model {
         contacts: None,
         mujoco_contacts: false,
         body_invweight: Vec::new(),
+        // Impulse joints: rapier's limits (MuJoCo's soft ones are for multibodies here).
+        limits: None,
+        dof_invweight: Vec::new(),
     }
 }
 

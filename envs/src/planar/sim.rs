@@ -124,8 +124,10 @@ impl Sim {
         // bang-bang, 100k steps: max depth 0.12–0.13 m without, 0.13–0.17 m with; 0.6 % of steps
         // deeper than 4 cm either way) and cost 4 % of a HalfCheetah step.
         world.integration_parameters.max_ccd_substeps = 0;
+        // MuJoCo's soft contacts come with its soft joint limits (the multibody robots' hinges).
         if model.mujoco_contacts {
             world.integration_parameters.mujoco_contacts = model.contacts;
+            world.integration_parameters.mujoco_limits = model.limits;
         }
         let robot_groups = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
         if let Some(friction) = model.floor_friction {
@@ -212,6 +214,8 @@ impl Sim {
                 let (a, b) = (model.hinge_sign * lo, model.hinge_sign * hi);
                 jb = jb.limits([a.min(b), a.max(b)]);
             }
+            let mut jb: GenericJoint = jb.into();
+            jb.mujoco_limit_invweight = model.dof_invweight.get(i).copied();
             let (pb, cb) = (links[p].body, links[i].body);
             links[i].joint = Some(if model.multibody {
                 match world.insert_multibody_joint(pb, cb, jb) {

@@ -37,6 +37,34 @@ static SPEC: EnvSpec = EnvSpec {
     control_dt: DT * FRAME_SKIP as f32,
 };
 
+/// The Ant with rapier's contacts instead of MuJoCo's (the physics of every Ant result committed
+/// before MuJoCo's contacts became its default).
+static SPEC_RAPIER_CONTACTS: EnvSpec = EnvSpec { name: "ant-rapier-contacts", ..SPEC };
+
+/// MuJoCo's contact parameters of PGMORL's `ant.xml` (its defaults `solref` 0.02 1, `solimp` 0.9
+/// 0.95 0.001; every geom, the floor's too, has `margin` 0.01, and MuJoCo 4 adds the two geoms'
+/// margins: contacts act within 0.02 m, measured from its `contact.includemargin`). `invweight`:
+/// the shins' `body_invweight0`, for a body without its own.
+const MUJOCO_CONTACTS: MujocoContacts = MujocoContacts {
+    timeconst: 0.02,
+    dampratio: 1.0,
+    solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
+    margin: 0.02,
+    invweight: 3.9844,
+};
+
+/// MuJoCo's soft joint limits of PGMORL's `ant.xml` (its defaults `solreflimit` 0.02 1,
+/// `solimplimit` 0.9 0.95 0.001, joint `margin` 0); `invweight`: the hips' `dof_invweight0`.
+const MUJOCO_LIMITS: MujocoContacts = MujocoContacts { margin: 0.0, invweight: 0.98264, ..MUJOCO_CONTACTS };
+
+/// MuJoCo's `dof_invweight0` of each hinge in model order (hip_1, ankle_1, …, hip_4, ankle_4;
+/// read from MuJoCo on PGMORL's XML).
+const DOF_INVWEIGHT: [f32; 8] = [0.98264, 0.9951, 0.98264, 0.9951, 0.98264, 0.9951, 0.98264, 0.9951];
+
+/// MuJoCo's `body_invweight0[0]` of each link (read from MuJoCo on PGMORL's XML): the torso (its
+/// welded aux bodies have 1.1805), then per leg the thigh (MuJoCo's `aux_i`) and the shin.
+const BODY_INVWEIGHT: [f32; 9] = [1.1014, 1.8088, 3.9844, 1.8088, 3.9844, 1.8088, 3.9844, 1.8088, 3.9844];
+
 /// Physics settings: the MuJoCo timestep with 1 rapier substep, 4 PGS iterations and 2 relax sweeps
 /// (rapier solves friction only in those; with 1 the zero-action Ant wobbled and turned 7° in 500
 /// steps, issue 12), density 5, floor friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
@@ -44,12 +72,16 @@ static SPEC: EnvSpec = EnvSpec {
 const PHYSICS: Physics = Physics {
     dt: DT,
     solver_iterations: 1,
-    pgs_iterations: 4,
+    pgs_iterations: 64,
     stabilization_iterations: 2,
     density: 5.0,
     floor_friction: 1.0,
     prediction_distance: 0.1,
     self_collision: false,
+    mujoco_contacts: Some(MUJOCO_CONTACTS),
+    body_invweight: &BODY_INVWEIGHT,
+    mujoco_limits: Some(MUJOCO_LIMITS),
+    dof_invweight: &DOF_INVWEIGHT,
 };
 
 /// The control cost `0.5·Σa²` of PGMORL's Ant.
@@ -121,17 +153,26 @@ pub struct Ant {
     links: Vec<Link>,
     physics: Physics,
     rig: Rig,
+    spec: &'static EnvSpec,
     steps: usize,
     /// Optional Gymnasium-style healthy range of the torso height; PGMORL's Ant has none (`None`).
     height_termination: Option<(f32, f32)>,
 }
 
 impl Ant {
-    /// PGMORL's Ant: terminates only on a non-finite state.
+    /// PGMORL's Ant, with MuJoCo's soft contacts: terminates only on a non-finite state.
     pub(crate) fn new() -> Self {
         let links = model();
         let rig = build(&links, PHYSICS);
-        Self { links, physics: PHYSICS, rig, steps: 0, height_termination: None }
+        Self { links, physics: PHYSICS, rig, spec: &SPEC, steps: 0, height_termination: None }
+    }
+
+    /// PGMORL's Ant with rapier's contacts (`"ant-rapier-contacts"`).
+    pub(crate) fn with_rapier_contacts() -> Self {
+        let physics = Physics { pgs_iterations: 4, mujoco_contacts: None, mujoco_limits: None, ..PHYSICS };
+        let links = model();
+        let rig = build(&links, physics);
+        Self { links, physics, rig, spec: &SPEC_RAPIER_CONTACTS, steps: 0, height_termination: None }
     }
 
     /// Also terminates when the torso height leaves `[lo, hi]` (Gymnasium's Ant uses `[0.2, 1.0]`).
@@ -171,7 +212,7 @@ fn build(links: &[Link], physics: Physics) -> Rig {
 
 impl MoEnv for Ant {
     fn spec(&self) -> &EnvSpec {
-        &SPEC
+        self.spec
     }
 
     /// PGMORL resets the Ant deterministically to `qpos0`, so the seed is not used: torso at 0.75 m,
@@ -183,7 +224,7 @@ impl MoEnv for Ant {
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
-        let a = check_action(&SPEC, action)?;
+        let a = check_action(self.spec, action)?;
         let mut torques = [0.0; 8];
         for (&h, &u) in ACTUATOR_HINGE.iter().zip(&a) {
             torques[h] = GEAR * u;
@@ -267,7 +308,7 @@ mod tests {
             Ok(r) => r,
             Err(e) => panic!("{e:?}"),
         };
-        let mut ant = Ant { links, physics: PHYSICS, rig, steps: 0, height_termination: None };
+        let mut ant = Ant { links, physics: PHYSICS, rig, spec: &SPEC, steps: 0, height_termination: None };
         for _ in 0..100 {
             let s = ant.step(&[0.0; 8]).map_err(|e| e.to_string());
             assert!(s.is_ok_and(|s| !s.terminated));

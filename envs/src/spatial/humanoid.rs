@@ -81,6 +81,10 @@ const PHYSICS: Physics = Physics {
     floor_friction: 1.0,
     prediction_distance: 0.1,
     self_collision: true,
+    mujoco_contacts: None,
+    body_invweight: &[],
+    mujoco_limits: None,
+    dof_invweight: &[],
 };
 
 /// The speed objective `1.25·vx_COM + 3`.

@@ -16,6 +16,7 @@ use rapier3d::prelude::*;
 pub(crate) fn make(name: &str) -> Option<Box<dyn MoEnv>> {
     match name {
         "ant" => Some(Box::new(ant::Ant::new())),
+        "ant-rapier-contacts" => Some(Box::new(ant::Ant::with_rapier_contacts())),
         "humanoid" => Some(Box::new(humanoid::Humanoid::new())),
         _ => None,
     }

@@ -84,6 +84,19 @@ pub(crate) struct Physics {
     pub floor_friction: f32,
     /// Rapier's contact prediction distance (m).
     pub prediction_distance: f32,
+    /// MuJoCo's soft contact model for the robot–floor contacts (the vendored rapier's
+    /// `IntegrationParameters::mujoco_contacts`: the XML's `solref`, `solimp`, summed `margin` and
+    /// `condim 3` pyramid), or `None` for rapier's own contacts.
+    pub mujoco_contacts: Option<MujocoContacts>,
+    /// MuJoCo's `body_invweight0[0]` of each link, in link order (empty: the world's
+    /// `MujocoContacts::invweight` for every link). Only read with [`Self::mujoco_contacts`].
+    pub body_invweight: &'static [f32],
+    /// MuJoCo's soft joint limits (the vendored rapier's `IntegrationParameters::mujoco_limits`:
+    /// `solreflimit`, `solimplimit`), or `None` for rapier's (speculative) limits.
+    pub mujoco_limits: Option<MujocoContacts>,
+    /// MuJoCo's `dof_invweight0` of each hinge, in model order. Only read with
+    /// [`Self::mujoco_limits`].
+    pub dof_invweight: &'static [f32],
     /// Whether the robot collides with itself (MuJoCo `contype`/`conaffinity` 1 on every geom), except
     /// between a body and its parent body as MuJoCo excludes them. Self contacts are frictionless, as
     /// with the Humanoid's `condim 1`.
@@ -176,6 +189,8 @@ impl Rig {
         // upstream's rule releases a joint that a motor holds against its limit on every other step,
         // and that 50 Hz chatter made the Ant walk off under a constant action.
         world.integration_parameters.speculative_joint_limits = true;
+        world.integration_parameters.mujoco_contacts = physics.mujoco_contacts;
+        world.integration_parameters.mujoco_limits = physics.mujoco_limits;
 
         let floor = world.insert_body(RigidBodyBuilder::fixed());
         world.insert_collider(
@@ -196,10 +211,24 @@ impl Rig {
         };
         let mut bodies = Vec::with_capacity(links.len());
         for link in links {
-            let rb = RigidBodyBuilder::dynamic()
+            let mut rb = RigidBodyBuilder::dynamic()
                 .pose(Pose::from_parts(place(link.origin), root_pose.rotation))
                 .can_sleep(false);
+            if physics.mujoco_contacts.is_some()
+                && let Some(&w) = physics.body_invweight.get(bodies.len())
+            {
+                rb = rb.mujoco_invweight(w);
+            }
             let h = world.insert_body(rb);
+            // MuJoCo orients a capsule's contact pyramid along its axis; a body of one capsule
+            // gets that axis (body frames are world-aligned at rest, so it is the rest-pose one).
+            if physics.mujoco_contacts.is_some()
+                && std::env::var("NOAXIS").is_err()
+                && let [Shape::Capsule { a, b, .. }] = link.shapes[..]
+                && let Some(body) = world.bodies.get_mut(h)
+            {
+                body.set_mujoco_contact_axis(Some((b - a).normalize()));
+            }
             for shape in &link.shapes {
                 let co = match *shape {
                     Shape::Capsule { a, b, radius } => {
@@ -229,13 +258,17 @@ impl Rig {
                 Attach::Free => return Err(BuildError::Topology),
                 Attach::Hinge(h) => {
                     let axis = h.axis.normalize();
-                    hinges.push((i, axis));
-                    RevoluteJointBuilder::new(axis)
+                    let mut joint: GenericJoint = RevoluteJointBuilder::new(axis)
                         .local_anchor1(h.anchor - parent_origin)
                         .local_anchor2(h.anchor - link.origin)
                         .limits(h.range)
                         .contacts_enabled(false)
-                        .into()
+                        .into();
+                    if physics.mujoco_limits.is_some() {
+                        joint.mujoco_limit_invweight = physics.dof_invweight.get(hinges.len()).copied();
+                    }
+                    hinges.push((i, axis));
+                    joint
                 }
                 Attach::Weld => FixedJointBuilder::new()
                     .local_anchor1(link.origin - parent_origin)

@@ -152,7 +152,7 @@ fn midpoint(
     let clash = nodes.iter().flatten().any(|n| {
         metrics::dominates(&n.row.objectives, &objectives) || metrics::dominates(&objectives, &n.row.objectives)
     });
-    let scattered = max_spread.is_some_and(|limit| spread(&objectives, &sd) > limit);
+    let scattered = too_spread(max_spread, &objectives, &sd);
     println!(
         "    midpoint of {} and {}: {}{}",
         fmt_vertex(&a.row.blend_of),
@@ -234,6 +234,11 @@ fn spread(mean: &[f64], sd: &[f64]) -> f64 {
     norm(sd) / norm(mean).max(f64::MIN_POSITIVE)
 }
 
+/// Whether a point's episodes spread more than `--max-spread` allows.
+fn too_spread(max_spread: Option<f64>, mean: &[f64], sd: &[f64]) -> bool {
+    max_spread.is_some_and(|limit| spread(mean, sd) > limit)
+}
+
 pub fn from_run(args: FromRun<'_>) -> Result<()> {
     let run = args.run;
     let dir = RunDir::open(run).map_err(|e| usage(e.to_string()))?;
@@ -307,8 +312,7 @@ pub fn from_run(args: FromRun<'_>) -> Result<()> {
 
     // Only reliable (`--max-spread`) and non-dominated anchors, by the measured objectives over
     // the whole file; an unreliable anchor's mean dominates nothing.
-    let unreliable =
-        |row: &SidecarAnchor| args.max_spread.is_some_and(|limit| spread(&row.objectives, &row.sd) > limit);
+    let unreliable = |row: &SidecarAnchor| too_spread(args.max_spread, &row.objectives, &row.sd);
     let all: Vec<Vec<f64>> =
         measured.iter().flatten().filter(|a| !unreliable(&a.row)).map(|a| a.row.objectives.clone()).collect();
     let mut dropped = Vec::new();

@@ -94,8 +94,9 @@ pub(crate) struct Model {
     /// robot without contacts.
     pub body_invweight: Vec<f32>,
     /// MuJoCo's soft joint limits (`solreflimit`, `solimplimit`, the joints' `margin`; `invweight`
-    /// unused), applied with [`Model::mujoco_contacts`] to the multibody robots' limited hinges;
-    /// `None` for a robot without limits.
+    /// only for a hinge without its own in [`Model::dof_invweight`]), applied with
+    /// [`Model::mujoco_contacts`] to the multibody robots' limited hinges; `None` for a robot
+    /// without limits.
     pub limits: Option<MujocoContacts>,
     /// MuJoCo's `dof_invweight0` of each body's hinge, in [`Model::bodies`] order (the root's entry
     /// unused; read from MuJoCo on PGMORL's XML); empty for a robot without limits.
@@ -294,6 +295,14 @@ pub(crate) fn walker2d() -> Model {
     }];
     bodies.extend(leg(&["thigh", "leg", "foot"], 0.9, 1));
     bodies.extend(leg(&["thigh_left", "leg_left", "foot_left"], 1.9, 4));
+    // MuJoCo's defaults: solref .02 1, solimp .9 .95 .001 .5 2, margin 0.
+    let contacts = MujocoContacts {
+        timeconst: 0.02,
+        dampratio: 1.0,
+        solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
+        margin: 0.0,
+        invweight: 0.092,
+    };
     Model {
         bodies,
         density: 1500.0,
@@ -308,25 +317,12 @@ pub(crate) fn walker2d() -> Model {
         gravity: true,
         floor_friction: Some(0.7),
         multibody: true,
-        // MuJoCo's defaults: solref .02 1, solimp .9 .95 .001 .5 2, margin 0.
-        contacts: Some(MujocoContacts {
-            timeconst: 0.02,
-            dampratio: 1.0,
-            solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
-            margin: 0.0,
-            invweight: 0.092,
-        }),
+        contacts: Some(contacts),
         mujoco_contacts: true,
         // torso, then thigh, leg, foot of the right and of the left leg.
         body_invweight: vec![0.0573, 0.041, 0.0425, 0.0917, 0.041, 0.0425, 0.0917],
-        // MuJoCo's defaults: solreflimit .02 1, solimplimit .9 .95 .001 .5 2, joint margin 0.
-        limits: Some(MujocoContacts {
-            timeconst: 0.02,
-            dampratio: 1.0,
-            solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
-            margin: 0.0,
-            invweight: 8.82332,
-        }),
+        // The same defaults for the limits (solreflimit, solimplimit; joint margin 0).
+        limits: Some(MujocoContacts { invweight: 8.82332, ..contacts }),
         dof_invweight: vec![0.0, 8.82332, 6.78664, 12.97445, 8.82332, 6.78664, 12.97445],
         fluid: None,
     }
@@ -355,6 +351,15 @@ pub(crate) fn halfcheetah() -> Model {
     let fshin = [fthigh[0] - 0.14, fthigh[1] - 0.24];
     let ffoot = [fshin[0] + 0.13, fshin[1] - 0.18];
     let at = |o: [f32; 2], d: [f32; 2]| [o[0] + d[0], o[1] + d[1]];
+    // The default class (floor included): solref .02 1, solimp 0 .8 .01; τ = 0.02 is also MuJoCo's
+    // floor of 2·timestep.
+    let contacts = MujocoContacts {
+        timeconst: 0.02,
+        dampratio: 1.0,
+        solimp: [0.0, 0.8, 0.01, 0.5, 2.0],
+        margin: 0.0,
+        invweight: 0.255,
+    };
     Model {
         bodies: vec![
             BodyDef {
@@ -415,26 +420,12 @@ pub(crate) fn halfcheetah() -> Model {
         gravity: true,
         floor_friction: Some(0.4),
         multibody: true,
-        // The default class (floor included): solref .02 1, solimp 0 .8 .01; τ = 0.02 is also
-        // MuJoCo's floor of 2·timestep.
-        contacts: Some(MujocoContacts {
-            timeconst: 0.02,
-            dampratio: 1.0,
-            solimp: [0.0, 0.8, 0.01, 0.5, 2.0],
-            margin: 0.0,
-            invweight: 0.255,
-        }),
+        contacts: Some(contacts),
         mujoco_contacts: true,
         // torso, bthigh, bshin, bfoot, fthigh, fshin, ffoot.
         body_invweight: vec![0.0642, 0.0969, 0.1272, 0.2437, 0.0815, 0.132, 0.2661],
         // The joints' default class: solreflimit .02 1, solimplimit 0 .8 .03, margin 0.
-        limits: Some(MujocoContacts {
-            timeconst: 0.02,
-            dampratio: 1.0,
-            solimp: [0.0, 0.8, 0.03, 0.5, 2.0],
-            margin: 0.0,
-            invweight: 2.72979,
-        }),
+        limits: Some(MujocoContacts { solimp: [0.0, 0.8, 0.03, 0.5, 2.0], invweight: 2.72979, ..contacts }),
         dof_invweight: vec![0.0, 2.72979, 5.89325, 8.89488, 3.08139, 6.8828, 9.46813],
         fluid: None,
     }

@@ -9,8 +9,8 @@ Setup (throwaway venv, never committed; nothing here needs the network once it e
 
 Options: `--agreement BIN` (default: $CARGO_TARGET_DIR/release/agreement or target/release/agreement),
 `--only ROBOT[,ROBOT]`, `--copies N` (perturbed MuJoCo copies, default 5), `--eps E` (their perturbation,
-default 1e-6), `--json FILE` (every row with its raw figures), `--rapier-contacts` (our planar robots
-with rapier's own contacts instead of MuJoCo's soft contact model, their default; the physics of the
+default 1e-6), `--json FILE` (every row with its raw figures), `--rapier-contacts` (our robots with
+rapier's own contacts and limits instead of MuJoCo's soft ones, their default; the physics of the
 results committed before it became the default).
 
 What it does, per (robot, program):
@@ -18,14 +18,16 @@ What it does, per (robot, program):
   Walker2d's `coordinate="global"` is converted to local coordinates at load time, since MuJoCo >= 2.3.4
   rejects it, and the Swimmer's removed `collision="predefined"` without contact pairs becomes
   `<flag contact="disable"/>`, the same thing: no contacts), PGMORL's deterministic reset (qpos0,
-  qvel 0), its frame skip, action clipping, objectives and termination rule (environments/*.py), horizon
-  500 (its TimeLimit).
+  qvel 0; the Humanoid, whose PGMORL reset adds U(±0.01) noise, starts there too), its frame skip,
+  action clipping, objectives and termination rule (environments/*.py), horizon 500 (its TimeLimit;
+  the Humanoid's is 1000, but every Humanoid case falls well before 500).
 * Ours: the `agreement` binary (envs/src/bin/agreement.rs), `set_reset_noise(0, 0)`, the same actions.
   Actions are given in normalised units [-1, 1]; MuJoCo's ctrl is that times the Hopper's ctrl range
   (2, 2, 4), as our envs scale it.
 * Sensitivity: N copies of the MuJoCo run from qpos0 + U(+-eps) on every position coordinate (not the
-  Ant's quaternion). The chaotic onset is the first step where a copy's torso (x, z), or (x, y, z) for the
-  Ant, is more than 1 cm from the unperturbed one (over the steps both ran); "spread" is the range of
+  Ant's and the Humanoid's quaternion). The chaotic onset is the first step where a copy's torso (x, z),
+  (x, y, z) for the Ant, (the centre of mass's x displacement, torso z) for the Humanoid, is more than 1 cm from the
+  unperturbed one (over the steps both ran); "spread" is the range of
   episode lengths and objective sums over the unperturbed run and its copies.
 * Verdict: a case is chaotic if it has an onset, otherwise not.
   - Not chaotic: PASS if the episode length is within max(10 %, spread) of MuJoCo's, and every objective
@@ -98,6 +100,16 @@ def ant_step_rewards(before, after, init_qpos, ctrl, dt):
     ]
 
 
+def humanoid_step_rewards(before, after, init_qpos, ctrl, dt):
+    # PGMORL's environments/humanoid.py: COM speed, and the raw control (`ctrl` here is the action
+    # before MuJoCo's ±0.4 clamp; see Mj.run).
+    return [1.25 * (after["com"][0] - before["com"][0]) / dt + 3.0, 3.0 - 4.0 * float(np.square(ctrl).sum()) + 3.0]
+
+
+def humanoid_done(qpos):
+    return bool(qpos[2] < 1.0 or qpos[2] > 2.0)
+
+
 def never_done(qpos):
     return False
 
@@ -118,7 +130,14 @@ ROBOTS = {
                     objs=["speed", "energy"]),
     "ant": dict(xml="ant.xml", skip=5, scale=[1.0] * 8, rew=ant_step_rewards, done=ant_done,
                 objs=["x_speed", "y_speed"]),
+    # The Humanoid's actions are not clipped by PGMORL (MuJoCo clamps its ctrl to ±0.4) and its energy
+    # objective reads them raw; its torso "coordinates" are the COM's x and the torso height.
+    "humanoid": dict(xml="humanoid.xml", skip=5, scale=[1.0] * 17, rew=humanoid_step_rewards,
+                     done=humanoid_done, objs=["speed", "energy"], raw_ctrl=True),
 }
+
+# Robots with a free root (a quaternion in qpos[3:7], hinges from qpos[7:]).
+FREE_ROOT = ("ant", "humanoid")
 
 # ---------------------------------------------------------------- programs (normalised actions in [-1, 1])
 
@@ -155,6 +174,13 @@ def programs(robot, n):
         progs.append(("limit", "+1, −1 (both hinges held at ±100°)", constant([1.0, -1.0])))
     elif robot == "ant":
         progs.append(("limit", "+1 on every actuator (hips +30°, ankles at a limit)", constant([1.0] * n)))
+    elif robot == "humanoid":
+        # MuJoCo clamps the Humanoid's ctrl to ±0.4, so `half` is already saturated: 10–120 N·m
+        # against springs of 1–20 N·m/rad, which drives most hinges into a limit. `low` stays inside
+        # the control range; `-limit` saturates the other way.
+        progs.append(("low", "0.2 on every actuator (inside ctrlrange ±0.4)", constant([0.2] * n)))
+        progs.append(("-limit", "−1 on every actuator (ctrl −0.4: hinges at their other limits)",
+                      constant([-1.0] * n)))
     return progs
 
 
@@ -209,13 +235,23 @@ class Mj:
         self.model = mujoco.MjModel.from_xml_string(load_xml(self.cfg["xml"]))
         self.dt = self.model.opt.timestep * self.cfg["skip"]
         self.torso = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        # The Humanoid's x is its COM's displacement from qpos0 (ours integrates its speed objective).
+        d0 = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, d0)
+        self.com0 = self.com(d0)
+
+    def com(self, d):
+        m = self.model.body_mass
+        return (m[:, None] * d.xipos).sum(axis=0) / m.sum()
 
     def state(self, d):
-        return {"qpos": d.qpos.copy(), "torso": d.xpos[self.torso].copy()}
+        return {"qpos": d.qpos.copy(), "torso": d.xpos[self.torso].copy(), "com": self.com(d)}
 
     def torso_pos(self, d):
         if self.robot == "ant":
             return d.xpos[self.torso].copy()
+        if self.robot == "humanoid":
+            return np.array([self.com(d)[0] - self.com0[0], d.qpos[2]])
         return np.array([d.qpos[0], d.qpos[1]])
 
     def run(self, actions, perturb=None):
@@ -232,13 +268,15 @@ class Mj:
         lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
         rewards, torso = [], []
         for k in range(HORIZON):
-            ctrl = np.clip(np.clip(np.array(actions[k]), -1.0, 1.0) * scale, lo, hi)
+            raw = np.clip(np.array(actions[k]), -1.0, 1.0) * scale
+            ctrl = np.clip(raw, lo, hi)
             before = self.state(d)
             d.ctrl[:] = ctrl
             for _ in range(self.cfg["skip"]):
                 mj.mj_step(m, d)
             after = self.state(d)
-            rewards.append(self.cfg["rew"](before, after, init_qpos, ctrl, self.dt))
+            rewards.append(self.cfg["rew"](before, after, init_qpos, raw if self.cfg.get("raw_ctrl") else ctrl,
+                                           self.dt))
             torso.append(self.torso_pos(d))
             if self.cfg["done"](np.concatenate([d.qpos, d.qvel]) if self.robot == "ant" else d.qpos):
                 break
@@ -263,7 +301,7 @@ def ours(binary, robot, actions, mujoco_contacts=True):
     for row in run_ours(binary, robot, actions, mujoco_contacts):
         rewards.append([math.nan if r is None else r for r in row["r"]])
         pos = [math.nan if v is None else v for v in row["pos"]]
-        torso.append(pos if robot == "ant" else pos[:2])
+        torso.append(pos if robot in FREE_ROOT else pos[:2])
     return np.array(rewards), np.array(torso)
 
 
@@ -295,7 +333,7 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True):
     perturbed = []
     for _ in range(copies):
         dq = rng.uniform(-eps, eps, size=mj.model.nq)
-        if robot == "ant":
+        if robot in FREE_ROOT:
             dq[3:7] = 0.0  # the root quaternion stays exact
         perturbed.append(mj.run(actions, dq))
     r_rs, x_rs = ours(binary, robot, actions, mujoco_contacts)
@@ -402,7 +440,7 @@ def mujoco_balances(mj, actions):
                 # qfrc_actuator of this step (constant ctrl) times the step's displacement; the planar
                 # models' qpos and qvel have the same layout, the Ant's motors drive its hinges only
                 # (qpos[7:], qvel[6:]).
-                if mj.robot == "ant":
+                if mj.robot in FREE_ROOT:
                     work += float(d.qfrc_actuator[6:] @ (d.qpos[7:] - q0[7:]))
                 else:
                     work += float(d.qfrc_actuator @ (d.qpos - q0))
@@ -432,7 +470,7 @@ def energy_check(binary, robots, steps, seed):
     print("| robot | MuJoCo | ours, rapier's contacts | ours, MuJoCo's soft contacts |")
     print("| --- | --- | --- | --- |")
     for robot in robots:
-        if robot not in ("hopper", "walker2d", "halfcheetah", "ant"):
+        if robot not in ("hopper", "walker2d", "halfcheetah", "ant", "humanoid"):
             continue
         mj = Mj(robot)
         actions = burst_actions(mj.model.nu, steps, seed)

@@ -67,10 +67,11 @@ def main():
                 state = json.load(f)
             env = state["env"]
             # As `pgmorl` reads it (evolution::env_of_checkpoint): a run of the first checkpoint
-            # format on a robot with contacts, or of the first two on the Ant, ran with rapier's
-            # contacts.
-            rigid = {"pgmorl-run-1": ("hopper", "hopper-3obj", "halfcheetah", "walker2d", "ant"),
-                     "pgmorl-run-2": ("ant",)}
+            # format on a robot with contacts, of the first two on the Ant, or of the first three
+            # on the Humanoid, ran with rapier's contacts.
+            rigid = {"pgmorl-run-1": ("hopper", "hopper-3obj", "halfcheetah", "walker2d", "ant", "humanoid"),
+                     "pgmorl-run-2": ("ant", "humanoid"),
+                     "pgmorl-run-3": ("humanoid",)}
             if env in rigid.get(state.get("format"), ()):
                 env += "-rapier-contacts"
         out = os.path.join(run, "families-check")

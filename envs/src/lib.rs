@@ -145,6 +145,7 @@ pub const RAPIER_CONTACT_NAMES: &[&str] = &[
     "halfcheetah-rapier-contacts",
     "walker2d-rapier-contacts",
     "ant-rapier-contacts",
+    "humanoid-rapier-contacts",
 ];
 
 /// Builds an environment from its registry name (see [`NAMES`]).

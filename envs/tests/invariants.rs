@@ -201,6 +201,8 @@ fn no_energy_from_contacts_or_limits() {
     // passive steps: the Ant with MuJoCo's soft contacts and limits 8.6e-2 J on this seed, 0.15 J on
     // `scripts/agreement.py --energy`'s, where MuJoCo's own Ant gains 2.67 J (its soft contacts and
     // limits store elastic energy; with rapier's contacts ours gained ≤ 1.5e-2 J over seven seeds);
+    // the Humanoid with MuJoCo's soft contacts and limits 0.66 J on this seed, 0.63 J on
+    // `agreement.py --energy`'s, where MuJoCo's own gains 0.66 J (ours with rapier's contacts 0 J);
     // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J with rapier's contacts over seven seeds (a regression
     // guard; their default, MuJoCo's soft contacts, is checked in `mujoco_contacts_gain_no_energy`).
     for a in [0.5f32, -1.0, 0.25] {
@@ -208,9 +210,12 @@ fn no_energy_from_contacts_or_limits() {
         println!("ant held by {a}: largest unpaid energy gain {worst:.2e} J");
         assert!(worst < 1e-3, "ant held by {a}: gained {worst} J not done by the motors");
     }
-    for (name, skip, bound) in
-        [("ant", 20, 0.5), ("walker2d-rapier-contacts", 0, 1.0), ("halfcheetah-rapier-contacts", 0, 2.0)]
-    {
+    for (name, skip, bound) in [
+        ("ant", 20, 0.5),
+        ("humanoid", 0, 1.5),
+        ("walker2d-rapier-contacts", 0, 1.0),
+        ("halfcheetah-rapier-contacts", 0, 2.0),
+    ] {
         let worst = unpaid_energy(name, 5_000, skip, 0x9E37_79B9_7F4A_7C15);
         println!("{name}: largest unpaid energy gain {worst:.2e} J over 5000 steps");
         assert!(worst < bound, "{name}: gained {worst} J not done by the motors");

@@ -190,3 +190,78 @@ fn ant_rests_at_mujocos_heights() {
     assert_eq!(rigid.spec().name, "ant-rapier-contacts");
     assert_eq!((rigid.spec().obs_dim, rigid.spec().act_dim), (27, 8));
 }
+
+/// The Humanoid's rows of `scripts/agreement.py` (MuJoCo 4.1.0 on PGMORL's `humanoid.xml`, from
+/// `qpos0` without reset noise): every case is non-chaotic, and each must keep its episode length
+/// within 10 % and its objective sums within 10 % (or 0.01 per step) of MuJoCo's, the suite's rule.
+/// (MuJoCo's contacts with rapier's own multibody integration passed 3 of these 5: `half` fell at
+/// step 42 against 47.)
+#[test]
+fn humanoid_agrees_with_the_mujoco_agreement_suite() {
+    let cases: [(&str, usize, [f32; 2]); 5] = [
+        ("still", 40, [126.14, 240.0]),
+        ("sine", 15, [45.0, -238.25]),
+        ("half", 47, [169.48, -517.0]),
+        ("low", 52, [189.81, 170.56]),
+        ("-limit", 12, [36.0, -744.0]),
+    ];
+    for (program, want_len, want) in cases {
+        let mut h = env("humanoid");
+        assert!(h.set_deterministic_reset());
+        h.reset(0);
+        // The suite's control dt is MuJoCo's exact `timestep·frame_skip`.
+        let dt = 0.015f64;
+        let action = |k: usize| -> Vec<f32> {
+            match program {
+                "still" => vec![0.0; 17],
+                "half" => vec![0.5; 17],
+                "low" => vec![0.2; 17],
+                "-limit" => vec![-1.0; 17],
+                // 0.8·sin(2π·2 Hz·t + jπ/2) on actuator j.
+                _ => (0..17)
+                    .map(|j| {
+                        let phase = 2.0 * std::f64::consts::PI * 2.0 * k as f64 * dt;
+                        (0.8 * (phase + j as f64 * std::f64::consts::FRAC_PI_2).sin()) as f32
+                    })
+                    .collect(),
+            }
+        };
+        let (mut sums, mut n) = ([0.0f32; 2], 0usize);
+        for k in 0..500 {
+            let s = match h.step(&action(k)) {
+                Ok(s) => s,
+                Err(e) => panic!("{e}"),
+            };
+            sums[0] += s.rewards[0];
+            sums[1] += s.rewards[1];
+            n += 1;
+            if s.terminated {
+                break;
+            }
+        }
+        assert!(
+            (n as f32 - want_len as f32).abs() <= 0.1 * want_len as f32,
+            "humanoid {program}: {n} steps, MuJoCo {want_len}"
+        );
+        for i in 0..2 {
+            let tol = (0.1 * want[i].abs()).max(0.01 * want_len as f32);
+            assert!(
+                (sums[i] - want[i]).abs() <= tol,
+                "humanoid {program}: objective {i} sums to {}, MuJoCo {}",
+                sums[i],
+                want[i]
+            );
+        }
+    }
+}
+
+/// `humanoid-rapier-contacts` is the former physics: same spec but its name, another trajectory.
+#[test]
+fn humanoid_rapier_contacts_is_the_former_physics() {
+    let (mut a, mut b) = (env("humanoid"), env("humanoid-rapier-contacts"));
+    assert_eq!(b.spec().name, "humanoid-rapier-contacts");
+    assert_eq!((a.spec().obs_dim, a.spec().act_dim), (b.spec().obs_dim, b.spec().act_dim));
+    assert_ne!(rollout(a.as_mut(), 3, 60), rollout(b.as_mut(), 3, 60));
+    // Each is deterministic.
+    assert_eq!(rollout(b.as_mut(), 3, 60), rollout(env("humanoid-rapier-contacts").as_mut(), 3, 60));
+}

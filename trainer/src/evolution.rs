@@ -433,25 +433,27 @@ pub struct RunState {
     pub finished: bool,
 }
 
-/// `pgmorl-run-3` since the Ant simulates MuJoCo's soft contacts and limits, `pgmorl-run-2`
-/// since the planar robots did; a checkpoint of an earlier format ran with rapier's contacts on
-/// those robots ([`env_of_checkpoint`]).
-const STATE_FORMAT: &str = "pgmorl-run-3";
+/// `pgmorl-run-4` since the Humanoid simulates MuJoCo's soft contacts and limits, `pgmorl-run-3`
+/// since the Ant did, `pgmorl-run-2` since the planar robots did; a checkpoint of an earlier format
+/// ran with rapier's contacts on those robots ([`env_of_checkpoint`]).
+const STATE_FORMAT: &str = "pgmorl-run-4";
 
 /// The robots whose plain name simulated rapier's contacts in a checkpoint of `format`.
 fn rapier_contact_robots(format: &str) -> &'static [&'static str] {
     match format {
-        "pgmorl-run-1" => &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "ant"],
-        "pgmorl-run-2" => &["ant"],
+        "pgmorl-run-1" => &["hopper", "hopper-3obj", "halfcheetah", "walker2d", "ant", "humanoid"],
+        "pgmorl-run-2" => &["ant", "humanoid"],
+        "pgmorl-run-3" => &["humanoid"],
         _ => &[],
     }
 }
 
 /// The environment a checkpoint's run is on, from its `format` and `env` fields: a run of format
 /// `pgmorl-run-1` (before MuJoCo's soft contacts became the planar robots' default) on `hopper`,
-/// `hopper-3obj`, `halfcheetah` or `walker2d`, or of `pgmorl-run-1` or `pgmorl-run-2` on `ant`
-/// (before they became the Ant's), ran with rapier's contacts, registered now as
-/// `hopper-rapier-contacts` and so on, so resuming, forking or exporting it keeps its physics.
+/// `hopper-3obj`, `halfcheetah` or `walker2d`, of `pgmorl-run-1` or `pgmorl-run-2` on `ant`
+/// (before they became the Ant's), or of any of the first three on `humanoid`, ran with rapier's
+/// contacts, registered now as `hopper-rapier-contacts` and so on, so resuming, forking or
+/// exporting it keeps its physics.
 pub fn env_of_checkpoint(format: &str, env: &str) -> String {
     let rigid = format!("{env}{}", pgmorl_envs::RAPIER_CONTACTS_SUFFIX);
     if rapier_contact_robots(format).contains(&env) && pgmorl_envs::RAPIER_CONTACT_NAMES.contains(&rigid.as_str()) {
@@ -476,7 +478,7 @@ pub fn physics_change(format: &str, env: &str) -> Option<String> {
 impl RunState {
     /// Brings a checkpoint of an earlier format to this one (see [`env_of_checkpoint`]).
     pub(crate) fn upgrade(&mut self) {
-        if matches!(self.format.as_str(), "pgmorl-run-1" | "pgmorl-run-2") {
+        if matches!(self.format.as_str(), "pgmorl-run-1" | "pgmorl-run-2" | "pgmorl-run-3") {
             let env = env_of_checkpoint(&self.format, &self.env);
             if let Some(change) = physics_change(&self.format, &env) {
                 self.warnings.push(change);

@@ -477,7 +477,8 @@ fn evaluation_from_the_deterministic_reset_is_the_same_for_every_seed() {
 }
 
 /// A checkpoint of the first format was made before MuJoCo's soft contacts became the planar
-/// robots' default, one of the first two before they became the Ant's: reading it names its robot's
+/// robots' default, one of the first two before they became the Ant's, one of the first three
+/// before they became the Humanoid's: reading it names its robot's
 /// `-rapier-contacts` environment, the physics it ran with, so that resuming or exporting it keeps
 /// them; newer checkpoints and robots without contacts keep their names.
 #[test]
@@ -490,19 +491,23 @@ fn a_run_made_with_rapier_contacts_keeps_them() {
         ("pgmorl-run-1", "halfcheetah", "halfcheetah-rapier-contacts"),
         ("pgmorl-run-1", "swimmer", "swimmer"),
         ("pgmorl-run-1", "ant", "ant-rapier-contacts"),
-        ("pgmorl-run-1", "humanoid", "humanoid"),
         ("pgmorl-run-1", "point-mass", "point-mass"),
         ("pgmorl-run-2", "hopper", "hopper"),
         ("pgmorl-run-2", "ant", "ant-rapier-contacts"),
         ("pgmorl-run-2", "swimmer", "swimmer"),
+        ("pgmorl-run-1", "humanoid", "humanoid-rapier-contacts"),
+        ("pgmorl-run-2", "humanoid", "humanoid-rapier-contacts"),
         ("pgmorl-run-3", "ant", "ant"),
         ("pgmorl-run-3", "hopper", "hopper"),
+        ("pgmorl-run-3", "humanoid", "humanoid-rapier-contacts"),
+        ("pgmorl-run-4", "humanoid", "humanoid"),
+        ("pgmorl-run-4", "ant", "ant"),
     ] {
         assert_eq!(env_of_checkpoint(format, env), want, "{format} {env}");
     }
     let dir = scratch("run-1");
     let s = train(&dir, Algo::Pgmorl, 3, TrainConfig::for_env("point-mass"));
-    assert_eq!(s.format, "pgmorl-run-3");
+    assert_eq!(s.format, "pgmorl-run-4");
     let path = dir.join("checkpoint.json");
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     for (format, env, want) in [
@@ -511,12 +516,14 @@ fn a_run_made_with_rapier_contacts_keeps_them() {
         ("pgmorl-run-2", "ant", "ant-rapier-contacts"),
         ("pgmorl-run-2", "hopper", "hopper"),
         ("pgmorl-run-2", "walker2d", "walker2d"),
+        ("pgmorl-run-3", "humanoid", "humanoid-rapier-contacts"),
+        ("pgmorl-run-3", "walker2d", "walker2d"),
     ] {
         v["format"] = format.into();
         v["env"] = env.into();
         std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
         let state = pgmorl_trainer::run_dir::RunDir::open(&dir).unwrap().read_checkpoint().unwrap();
-        assert_eq!((state.format.as_str(), state.env.as_str()), ("pgmorl-run-3", want));
+        assert_eq!((state.format.as_str(), state.env.as_str()), ("pgmorl-run-4", want));
         // A run-2 Walker2d had MuJoCo's contacts with hard limits, a run-2 Hopper a smaller margin,
         // which no name keeps: a warning.
         let warned = state.warnings.iter().find(|w| w.contains("its default now"));

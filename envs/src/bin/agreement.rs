@@ -12,11 +12,13 @@
 //! termination rule fired, the energy (`MoEnv::energy`: kinetic, potential, motor work since the reset)
 //! and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
 //! hinges), the torso origin `[x, y, z]` for the Ant (x and y recovered from the speed objectives,
-//! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation). `--reset-noise P` (planar robots only)
+//! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation), `[x_COM, z]` for the Humanoid (the centre
+//! of mass's x from its speed objective, `x += (r_0 − 3)/1.25·dt`, the torso height from the
+//! observation). `--reset-noise P` (planar robots only)
 //! starts from `qpos` perturbed by U(±P) instead, drawn from `--seed S` (default 0), for our own
 //! sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
 //! HalfCheetah, for instance). `--rapier-contacts` simulates the contacts with
-//! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`; the Ant: `ant-rapier-contacts`). Bad arguments or input: one error line on stderr and exit status 2.
+//! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`; the Ant and the Humanoid: `ant-rapier-contacts`, `humanoid-rapier-contacts`). Bad arguments or input: one error line on stderr and exit status 2.
 
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
@@ -76,10 +78,11 @@ fn parse_args() -> Result<Args, String> {
     })
 }
 
-/// The environment being driven: planar robots expose `qpos`, the Ant is read through its objectives.
+/// The environment being driven: planar robots expose `qpos`, the Ant and the Humanoid are read
+/// through their objectives.
 enum Driven {
     Planar(Box<PlanarEnv>),
-    Other { env: Box<dyn MoEnv>, xy: [f64; 2] },
+    Other { env: Box<dyn MoEnv>, xy: [f64; 2], humanoid: bool },
 }
 
 fn json_floats(v: impl IntoIterator<Item = f64>) -> String {
@@ -99,18 +102,20 @@ fn run(args: &Args) -> Result<(), String> {
             Driven::Planar(Box::new(e))
         }
         Err(_) => {
-            if args.env != "ant" && args.env != "ant-rapier-contacts" {
-                return Err(format!("environment {:?} is not supported here (planar robots and ant)", args.env));
+            let robot = args.env.strip_suffix("-rapier-contacts").unwrap_or(&args.env);
+            if robot != "ant" && robot != "humanoid" {
+                return Err(format!("environment {:?} is not supported here (planar robots, ant, humanoid)", args.env));
             }
             if args.noise != 0.0 {
                 return Err("--reset-noise is for the planar robots only".to_owned());
             }
-            let name = if args.rapier_contacts { "ant-rapier-contacts" } else { args.env.as_str() };
-            let mut env = make(name).map_err(|e| e.to_string())?;
-            // PGMORL's Ant resets deterministically; so does ours (the seed is unused).
+            let name = if args.rapier_contacts { format!("{robot}-rapier-contacts") } else { args.env.clone() };
+            let mut env = make(&name).map_err(|e| e.to_string())?;
+            // PGMORL's Ant resets deterministically, its Humanoid from qpos0 plus noise: both start
+            // from qpos0 here, as the MuJoCo side does (the seed is unused).
             env.set_deterministic_reset();
             env.reset(0);
-            Driven::Other { env, xy: [0.0, 0.0] }
+            Driven::Other { env, xy: [0.0, 0.0], humanoid: robot == "humanoid" }
         }
     };
     let spec = match &driven {
@@ -140,15 +145,22 @@ fn run(args: &Args) -> Result<(), String> {
                 let q: Vec<f64> = e.qpos().iter().map(|&v| f64::from(v)).collect();
                 (s, q)
             }
-            Driven::Other { env, xy } => {
+            Driven::Other { env, xy, humanoid } => {
                 let s = env.step(&action).map_err(|e| format!("line {}: {e}", t + 1))?;
-                // Objectives `v + 1 − 0.5·Σa²` (a clipped): recover the displacement.
-                let other: f64 = 1.0 - 0.5 * action.iter().map(|a| f64::from(a.clamp(-1.0, 1.0)).powi(2)).sum::<f64>();
                 let dt = f64::from(spec.control_dt);
-                xy[0] += (f64::from(s.rewards[0]) - other) * dt;
-                xy[1] += (f64::from(s.rewards[1]) - other) * dt;
                 let z = s.obs.first().map_or(f64::NAN, |&z| f64::from(z));
-                (s, vec![xy[0], xy[1], z])
+                if *humanoid {
+                    // Speed objective `1.25·vx_COM + 3`: recover the COM's x.
+                    xy[0] += (f64::from(s.rewards[0]) - 3.0) / 1.25 * dt;
+                    (s, vec![xy[0], z])
+                } else {
+                    // Objectives `v + 1 − 0.5·Σa²` (a clipped): recover the displacement.
+                    let other: f64 =
+                        1.0 - 0.5 * action.iter().map(|a| f64::from(a.clamp(-1.0, 1.0)).powi(2)).sum::<f64>();
+                    xy[0] += (f64::from(s.rewards[0]) - other) * dt;
+                    xy[1] += (f64::from(s.rewards[1]) - other) * dt;
+                    (s, vec![xy[0], xy[1], z])
+                }
             }
         };
         let energy = match &driven {

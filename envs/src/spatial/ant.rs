@@ -6,7 +6,7 @@
 //! w x y z, 8 hinge angles) and `qvel` (torso linear velocity in world axes, torso angular velocity in
 //! torso axes, 8 hinge rates), hinges in MuJoCo's order hip_1, ankle_1, …, hip_4, ankle_4.
 
-use super::rig::{Attach, Hinge, Link, Physics, Rig, Shape};
+use super::rig::{Attach, Hinge, Link, MUJOCO_DEFAULTS, Physics, Rig, Shape};
 use super::{finite, root_state};
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
 use rapier3d::prelude::*;
@@ -45,13 +45,7 @@ static SPEC_RAPIER_CONTACTS: EnvSpec = EnvSpec { name: "ant-rapier-contacts", ..
 /// 0.95 0.001; every geom, the floor's too, has `margin` 0.01, and MuJoCo 4 adds the two geoms'
 /// margins: contacts act within 0.02 m, measured from its `contact.includemargin`). `invweight`:
 /// the shins' `body_invweight0`, for a body without its own.
-const MUJOCO_CONTACTS: MujocoContacts = MujocoContacts {
-    timeconst: 0.02,
-    dampratio: 1.0,
-    solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
-    margin: 0.02,
-    invweight: 3.9844,
-};
+const MUJOCO_CONTACTS: MujocoContacts = MujocoContacts { margin: 0.02, invweight: 3.9844, ..MUJOCO_DEFAULTS };
 
 /// MuJoCo's soft joint limits of PGMORL's `ant.xml` (its defaults `solreflimit` 0.02 1,
 /// `solimplimit` 0.9 0.95 0.001, joint `margin` 0); `invweight`: the hips' `dof_invweight0`.
@@ -82,6 +76,7 @@ const PHYSICS: Physics = Physics {
     body_invweight: &BODY_INVWEIGHT,
     mujoco_limits: Some(MUJOCO_LIMITS),
     dof_invweight: &DOF_INVWEIGHT,
+    mujoco_euler: false,
 };
 
 /// The control cost `0.5·Σa²` of PGMORL's Ant.

@@ -1,5 +1,5 @@
-//! MO-Humanoid (PGMORL's `environments/humanoid.py` with gym's v2 `humanoid.xml`): objectives speed of
-//! the centre of mass and energy efficiency.
+//! MO-Humanoid (PGMORL's `environments/humanoid.py` with its `environments/assets/humanoid.xml`, gym's
+//! v2 model with a larger floor): objectives speed of the centre of mass and energy efficiency.
 //!
 //! Observation (376, MuJoCo's layout): `qpos[2:]` (22: torso height, torso quaternion w x y z, 17 hinge
 //! angles), `qvel` (23: torso origin velocity in world axes, torso angular velocity in torso axes, 17
@@ -11,8 +11,12 @@
 //! massless rapier links, one hinge each at the same anchor, which is how MuJoCo composes them. The
 //! robot collides with itself as in MuJoCo (every geom has `contype = conaffinity = 1`), frictionless
 //! (`condim 1`), except between a body and its parent body.
+//!
+//! Physics (`humanoid`): MuJoCo's soft contacts and limits with the XML's parameters and MuJoCo's Euler
+//! integration of the multibody (`Physics::mujoco_euler`); `humanoid-rapier-contacts` keeps rapier's
+//! contacts, limits and integration, the physics of every Humanoid result before session 13.
 
-use super::rig::{Attach, Hinge, Link, Physics, Rig, Shape};
+use super::rig::{Attach, Hinge, Link, MUJOCO_DEFAULTS, Physics, Rig, Shape};
 use super::{finite, root_state};
 use crate::rng::SplitMix64;
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
@@ -69,22 +73,72 @@ static SPEC: EnvSpec = EnvSpec {
     control_dt: DT * FRAME_SKIP as f32,
 };
 
-/// Physics settings: MuJoCo's timestep with 1 rapier substep and 4 PGS iterations (in the 2,500-step
-/// random and bang-bang runs: limit overshoot 2.4°, deepest contact 0.8 cm; with 2 substeps 1.9° and
-/// 0.5 cm, at half the speed), density 1000, floor friction 1.
+/// The Humanoid with rapier's contacts and limits instead of MuJoCo's (the physics of every
+/// Humanoid result committed before MuJoCo's became its default).
+static SPEC_RAPIER_CONTACTS: EnvSpec = EnvSpec { name: "humanoid-rapier-contacts", ..SPEC };
+
+/// MuJoCo's contact parameters of PGMORL's `humanoid.xml` (its defaults `solref` 0.02 1, `solimp`
+/// 0.9 0.95 0.001; every geom, the floor's too, has `margin` 0.001, and MuJoCo 4 adds the two geoms'
+/// margins: contacts act within 0.002 m, its `contact.includemargin`). Floor contacts are `condim 3`
+/// with friction 1, contacts between two robot geoms `condim 1` (frictionless: the robot's friction
+/// is 0 under the `Max` rule, and a pyramid with `μ = 0` is MuJoCo's single normal row); MuJoCo's
+/// `R` of a contact between two bodies has the sum of their `body_invweight0`. `invweight`: the
+/// feet's, for a body without its own.
+const MUJOCO_CONTACTS: MujocoContacts = MujocoContacts { margin: 0.002, invweight: 0.238, ..MUJOCO_DEFAULTS };
+
+/// MuJoCo's soft joint limits of PGMORL's `humanoid.xml` (defaults `solreflimit` 0.02 1,
+/// `solimplimit` 0.9 0.95 0.001, joint `margin` 0); each hinge has its own `dof_invweight0`.
+const MUJOCO_LIMITS: MujocoContacts = MujocoContacts { margin: 0.0, invweight: 10.0, ..MUJOCO_CONTACTS };
+
+/// MuJoCo's `dof_invweight0` of each hinge in model order (abdomen z, y, x; right hip x, z, y, knee;
+/// left hip x, z, y, knee; right shoulder 1, 2, elbow; left shoulder 1, 2, elbow), read from MuJoCo
+/// 4.1 on PGMORL's XML.
+const DOF_INVWEIGHT: [f32; 17] = [
+    11.7845, 10.57089, 5.20196, 4.1089, 42.03592, 9.90118, 16.73881, 4.1089, 42.02998, 9.77813, 16.60128, 11.96563,
+    15.9322, 23.60915, 11.96362, 15.93611, 23.61016,
+];
+
+/// MuJoCo's `body_invweight0[0]` of each link (read from MuJoCo 4.1 on PGMORL's XML); a massless
+/// link (no geoms, so no contacts) repeats the body it belongs to.
+const BODY_INVWEIGHT: [f32; 20] = [
+    0.058651, // torso
+    0.067125, 0.067125, // abdomen_z link, lwaist
+    0.055446, // pelvis
+    0.072438, 0.072438, 0.072438, 0.123131, 0.237999, // right hip links, thigh, shin, foot
+    0.072470, 0.072470, 0.072470, 0.122942, 0.237989, // left
+    0.161170, 0.161170, 0.545246, // right shoulder link, upper arm, lower arm
+    0.161179, 0.161179, 0.545243, // left
+];
+
+/// Physics settings: MuJoCo's timestep with 1 rapier substep, MuJoCo's soft contacts and limits,
+/// 50 PGS iterations (MuJoCo's `iterations` of this model), density 1000, floor friction 1.
 const PHYSICS: Physics = Physics {
     dt: DT,
     solver_iterations: 1,
-    pgs_iterations: 4,
+    pgs_iterations: 50,
     stabilization_iterations: 1,
     density: 1000.0,
     floor_friction: 1.0,
     prediction_distance: 0.1,
     self_collision: true,
+    mujoco_contacts: Some(MUJOCO_CONTACTS),
+    body_invweight: &BODY_INVWEIGHT,
+    mujoco_limits: Some(MUJOCO_LIMITS),
+    dof_invweight: &DOF_INVWEIGHT,
+    mujoco_euler: true,
+};
+
+/// Rapier's contacts and limits (`humanoid-rapier-contacts`): 1 substep and 4 PGS iterations (in the
+/// 2,500-step random and bang-bang runs: limit overshoot 2.4°, deepest contact 0.8 cm; with 2 substeps
+/// 1.9° and 0.5 cm, at half the speed).
+const PHYSICS_RAPIER_CONTACTS: Physics = Physics {
+    pgs_iterations: 4,
     mujoco_contacts: None,
     body_invweight: &[],
     mujoco_limits: None,
     dof_invweight: &[],
+    mujoco_euler: false,
+    ..PHYSICS
 };
 
 /// The speed objective `1.25·vx_COM + 3`.
@@ -245,8 +299,11 @@ pub(crate) fn model() -> Vec<Link> {
 pub struct Humanoid {
     links: Vec<Link>,
     physics: Physics,
+    spec: &'static EnvSpec,
     rig: Rig,
     steps: usize,
+    /// Half-width of the uniform reset noise on every `qpos` and `qvel` entry (0: PGMORL's `qpos0`).
+    reset_noise: f32,
     /// The last (clipped) control, for `qfrc_actuator`.
     ctrl: [f32; 17],
 }
@@ -254,9 +311,19 @@ pub struct Humanoid {
 impl Humanoid {
     /// A Humanoid, reset with seed 0.
     pub(crate) fn new() -> Self {
+        Self::with_physics(PHYSICS, &SPEC)
+    }
+
+    /// The Humanoid with rapier's contacts and limits instead of MuJoCo's (the physics of every
+    /// Humanoid result committed before MuJoCo's became its default).
+    pub(crate) fn with_rapier_contacts() -> Self {
+        Self::with_physics(PHYSICS_RAPIER_CONTACTS, &SPEC_RAPIER_CONTACTS)
+    }
+
+    fn with_physics(physics: Physics, spec: &'static EnvSpec) -> Self {
         let links = model();
-        let rig = build(&links, PHYSICS, Pose::from_translation(Vector::new(0.0, 0.0, TORSO_Z)));
-        let mut h = Self { links, physics: PHYSICS, rig, steps: 0, ctrl: [0.0; 17] };
+        let rig = build(&links, physics, Pose::from_translation(Vector::new(0.0, 0.0, TORSO_Z)));
+        let mut h = Self { links, physics, spec, rig, steps: 0, reset_noise: RESET_NOISE, ctrl: [0.0; 17] };
         h.reset(0);
         h
     }
@@ -338,24 +405,20 @@ fn build(links: &[Link], physics: Physics, root: Pose) -> Rig {
 
 impl MoEnv for Humanoid {
     fn spec(&self) -> &EnvSpec {
-        &SPEC
+        self.spec
     }
 
     /// `qpos0` and zero velocity plus uniform noise in ±0.01 on every `qpos` (root position,
-    /// quaternion components, then renormalised, hinge angles) and `qvel` entry, drawn from `seed`.
+    /// quaternion components, then renormalised, hinge angles) and `qvel` entry, drawn from `seed`
+    /// (none after [`MoEnv::set_deterministic_reset`]).
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         let mut rng = SplitMix64::new(seed);
-        let pos =
-            Vector::new(rng.symmetric(RESET_NOISE), rng.symmetric(RESET_NOISE), TORSO_Z + rng.symmetric(RESET_NOISE));
-        let (w, x, y, z) = (
-            1.0 + rng.symmetric(RESET_NOISE),
-            rng.symmetric(RESET_NOISE),
-            rng.symmetric(RESET_NOISE),
-            rng.symmetric(RESET_NOISE),
-        );
+        let c = self.reset_noise;
+        let pos = Vector::new(rng.symmetric(c), rng.symmetric(c), TORSO_Z + rng.symmetric(c));
+        let (w, x, y, z) = (1.0 + rng.symmetric(c), rng.symmetric(c), rng.symmetric(c), rng.symmetric(c));
         let quat = Rotation::from_xyzw(x, y, z, w).normalize();
-        let q: Vec<f32> = (0..17).map(|_| rng.symmetric(RESET_NOISE)).collect();
-        let mut qvel: Vec<f32> = (0..23).map(|_| rng.symmetric(RESET_NOISE)).collect();
+        let q: Vec<f32> = (0..17).map(|_| rng.symmetric(c)).collect();
+        let mut qvel: Vec<f32> = (0..23).map(|_| rng.symmetric(c)).collect();
         // MuJoCo's free-joint angular velocity is in body axes; rapier's generalized one in world axes.
         let w_world = quat * Vector::new(qvel[3], qvel[4], qvel[5]);
         qvel[3..6].copy_from_slice(&[w_world.x, w_world.y, w_world.z]);
@@ -367,7 +430,7 @@ impl MoEnv for Humanoid {
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
-        let a = check_action(&SPEC, action)?;
+        let a = check_action(self.spec, action)?;
         self.ctrl.copy_from_slice(&a);
         let torques = hinge_torques(&a);
         let x0 = self.com().x;
@@ -381,6 +444,12 @@ impl MoEnv for Humanoid {
         let z = obs[0];
         let terminated = !(finite(&obs) && x1.is_finite()) || z < HEALTHY_Z.0 || z > HEALTHY_Z.1;
         Ok(Step { obs, rewards, terminated, truncated: self.steps >= SPEC.horizon })
+    }
+
+    /// PGMORL's Humanoid adds reset noise; without it the episode starts at `qpos0` at rest.
+    fn set_deterministic_reset(&mut self) -> bool {
+        self.reset_noise = 0.0;
+        true
     }
 
     fn energy(&self) -> Option<crate::Energy> {
@@ -418,6 +487,27 @@ mod tests {
         assert!((t[1] + 10.0).abs() < 1e-4);
         assert_eq!(t.iter().filter(|&&x| x != 0.0).count(), 2);
         assert_eq!(hinge_torques(&[0.0; 17]), [0.0; 17]);
+    }
+
+    /// In free fall only gravity acts on the robot, so its centre of mass keeps its horizontal
+    /// position whatever the motors do; integrators only approximate that. Under `half`, in the
+    /// 9 control steps before the feet land, MuJoCo's moves 0.015 mm (RK4, this model's
+    /// integrator) or 4.309 mm (its Euler), ours 4.307 mm. Rapier's own integration (rotating
+    /// the torso about its origin, linearly implicit Coriolis forces) moved it 24.6 mm, either
+    /// fix alone 19.7 mm.
+    #[test]
+    fn free_fall_keeps_the_centre_of_mass_over_its_start() {
+        let mut h = Humanoid::new();
+        h.set_deterministic_reset();
+        h.reset(0);
+        let start = h.com();
+        let mut drift: f32 = 0.0;
+        for _ in 0..9 {
+            h.step(&[0.5; 17]).unwrap();
+            let com = h.com();
+            drift = drift.max(Vector::new(com.x - start.x, com.y - start.y, 0.0).length());
+        }
+        assert!(drift < 0.006, "the centre of mass moved {drift} m horizontally in free fall");
     }
 
     #[test]

@@ -18,6 +18,7 @@ pub(crate) fn make(name: &str) -> Option<Box<dyn MoEnv>> {
         "ant" => Some(Box::new(ant::Ant::new())),
         "ant-rapier-contacts" => Some(Box::new(ant::Ant::with_rapier_contacts())),
         "humanoid" => Some(Box::new(humanoid::Humanoid::new())),
+        "humanoid-rapier-contacts" => Some(Box::new(humanoid::Humanoid::with_rapier_contacts())),
         _ => None,
     }
 }

@@ -101,6 +101,12 @@ pub(crate) struct Physics {
     /// between a body and its parent body as MuJoCo excludes them. Self contacts are frictionless, as
     /// with the Humanoid's `condim 1`.
     pub self_collision: bool,
+    /// MuJoCo's semi-implicit Euler integration of the multibody (the vendored rapier's
+    /// `IntegrationParameters::multibody_explicit_coriolis` and `multibody_root_about_com`):
+    /// Coriolis, centrifugal and gyroscopic forces explicit instead of rapier's linearly implicit
+    /// term, and the free root turned about its centre of mass instead of its origin (a root whose
+    /// COM is off its origin, the Humanoid's torso, otherwise drifts whenever it turns).
+    pub mujoco_euler: bool,
 }
 
 /// Separation (m) beyond which a solver contact of a self-colliding robot (the Humanoid) is dropped,
@@ -139,6 +145,16 @@ impl PhysicsHooks for SelfCollision {
         }
     }
 }
+
+/// MuJoCo's default `solref` (0.02 1) and `solimp` (0.9 0.95 0.001 0.5 2), the same for contacts
+/// and limits; a robot sets its own `margin` and fallback `invweight`.
+pub(crate) const MUJOCO_DEFAULTS: MujocoContacts = MujocoContacts {
+    timeconst: 0.02,
+    dampratio: 1.0,
+    solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
+    margin: 0.0,
+    invweight: 1.0,
+};
 
 /// The built world and the handles needed to drive and read it.
 pub(crate) struct Rig {
@@ -191,6 +207,8 @@ impl Rig {
         world.integration_parameters.speculative_joint_limits = true;
         world.integration_parameters.mujoco_contacts = physics.mujoco_contacts;
         world.integration_parameters.mujoco_limits = physics.mujoco_limits;
+        world.integration_parameters.multibody_explicit_coriolis = physics.mujoco_euler;
+        world.integration_parameters.multibody_root_about_com = physics.mujoco_euler;
 
         let floor = world.insert_body(RigidBodyBuilder::fixed());
         world.insert_collider(
@@ -223,7 +241,6 @@ impl Rig {
             // MuJoCo orients a capsule's contact pyramid along its axis; a body of one capsule
             // gets that axis (body frames are world-aligned at rest, so it is the rest-pose one).
             if physics.mujoco_contacts.is_some()
-                && std::env::var("NOAXIS").is_err()
                 && let [Shape::Capsule { a, b, .. }] = link.shapes[..]
                 && let Some(body) = world.bodies.get_mut(h)
             {

@@ -63,7 +63,11 @@ struct Bounds {
 /// soft contacts, which ours follow: 0.031 m random, 0.050 m bang-bang over 10k control steps on
 /// PGMORL's XML, MuJoCo 4.1).
 const ANT_BOUNDS: Bounds = Bounds { lowest: -0.1, speed: 20.0, spin: 60.0, qvel: 60.0, limit: 0.2 };
-const HUMANOID_BOUNDS: Bounds = Bounds { lowest: -0.05, speed: 20.0, spin: 100.0, qvel: 100.0, limit: 0.2 };
+/// The Humanoid's floor and limit bounds are twice MuJoCo's own deepest penetration and largest limit
+/// overshoot under the same programmes (its soft contacts and limits, which ours follow: 0.038 m and
+/// 9.5° random, 0.050 m and 14.3° bang-bang over 2,500 control steps with PGMORL's noisy resets on
+/// PGMORL's XML, MuJoCo 4.1; ours 0.029 m and 10.6°, 0.043 m and 16.4°).
+const HUMANOID_BOUNDS: Bounds = Bounds { lowest: -0.1, speed: 20.0, spin: 100.0, qvel: 100.0, limit: 0.5 };
 
 /// Runs `steps` control steps of uniform random (or ±1 bang-bang) actions, resetting on termination
 /// or truncation, and checks every bound after every step.

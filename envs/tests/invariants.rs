@@ -198,11 +198,13 @@ fn no_energy_from_contacts_or_limits() {
     // penetrating body back out. (1) The Ant pressed against its limits by constant actions, from step
     // 20 on: measured after the fix ≤ 3.4e-5 J; before it 0.14–1.5 J (the limits released and re-caught
     // the joints every other step). (2) Long runs of random-action bursts (10 steps) each followed by 40
-    // passive steps: the Ant with MuJoCo's soft contacts and limits 8.6e-2 J on this seed, 0.15 J on
+    // passive steps: the Ant with MuJoCo's soft contacts and limits 3.9e-3 J on this seed, 0.015 J on
     // `scripts/agreement.py --energy`'s, where MuJoCo's own Ant gains 2.67 J (its soft contacts and
-    // limits store elastic energy; with rapier's contacts ours gained ≤ 1.5e-2 J over seven seeds);
-    // the Humanoid with MuJoCo's soft contacts and limits 0.66 J on this seed, 0.63 J on
-    // `agreement.py --energy`'s, where MuJoCo's own gains 0.66 J (ours with rapier's contacts 0 J);
+    // limits store elastic energy; with rapier's contacts ours gained 2.3e-3 J there); the Humanoid
+    // with MuJoCo's soft contacts and limits 0.77 J on this seed, 0.62 J on `agreement.py --energy`'s,
+    // where MuJoCo's own gains 0.66 J (ours with rapier's contacts 0 J). (Until session 13 the 3D
+    // robots' kinetic energy was read from rapier's one-step-stale body velocities: the Ant 8.6e-2
+    // and 0.15 J.)
     // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J with rapier's contacts over seven seeds (a regression
     // guard; their default, MuJoCo's soft contacts, is checked in `mujoco_contacts_gain_no_energy`).
     for a in [0.5f32, -1.0, 0.25] {

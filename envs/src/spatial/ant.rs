@@ -6,8 +6,8 @@
 //! w x y z, 8 hinge angles) and `qvel` (torso linear velocity in world axes, torso angular velocity in
 //! torso axes, 8 hinge rates), hinges in MuJoCo's order hip_1, ankle_1, …, hip_4, ankle_4.
 
+use super::finite;
 use super::rig::{Attach, Hinge, Link, MUJOCO_DEFAULTS, Physics, Rig, Shape};
-use super::{finite, root_state};
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
 use rapier3d::prelude::*;
 
@@ -180,8 +180,7 @@ impl Ant {
 
     fn observe(&self) -> Vec<f32> {
         let mut obs = Vec::with_capacity(SPEC.obs_dim);
-        let Some(torso) = self.rig.body(0) else { return vec![f32::NAN; SPEC.obs_dim] };
-        let (qpos, qvel) = root_state(torso);
+        let Some((qpos, qvel)) = self.rig.root_state(0) else { return vec![f32::NAN; SPEC.obs_dim] };
         obs.extend_from_slice(&qpos[2..]);
         obs.extend((0..self.rig.num_hinges()).map(|k| self.rig.hinge_angle(k)));
         obs.extend_from_slice(&qvel);

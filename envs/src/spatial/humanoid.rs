@@ -16,8 +16,8 @@
 //! integration of the multibody (`Physics::mujoco_euler`); `humanoid-rapier-contacts` keeps rapier's
 //! contacts, limits and integration, the physics of every Humanoid result before session 13.
 
+use super::finite;
 use super::rig::{Attach, Hinge, Link, MUJOCO_DEFAULTS, Physics, Rig, Shape};
-use super::{finite, root_state};
 use crate::rng::SplitMix64;
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
 use rapier3d::prelude::*;
@@ -342,8 +342,7 @@ impl Humanoid {
 
     fn observe(&self) -> Vec<f32> {
         let mut obs = Vec::with_capacity(SPEC.obs_dim);
-        let Some(torso) = self.rig.body(0) else { return vec![f32::NAN; SPEC.obs_dim] };
-        let (qpos, qvel) = root_state(torso);
+        let Some((qpos, qvel)) = self.rig.root_state(0) else { return vec![f32::NAN; SPEC.obs_dim] };
         let n = self.rig.num_hinges();
         obs.extend_from_slice(&qpos[2..]);
         obs.extend((0..n).map(|k| self.rig.hinge_angle(k)));
@@ -360,8 +359,8 @@ impl Humanoid {
         obs.extend_from_slice(&[0.0; 6]);
         for &i in &BODIES {
             let Some(rb) = self.rig.body(i) else { return vec![f32::NAN; SPEC.obs_dim] };
-            let w = rb.angvel();
-            let v = rb.linvel() + w.cross(p - rb.center_of_mass());
+            let (linvel, w) = self.rig.body_velocity(i);
+            let v = linvel + w.cross(p - rb.center_of_mass());
             obs.extend_from_slice(&[w.x, w.y, w.z, v.x, v.y, v.z]);
         }
         // qfrc_actuator: nothing on the free root's 6 DoFs.
@@ -508,6 +507,30 @@ mod tests {
             drift = drift.max(Vector::new(com.x - start.x, com.y - start.y, 0.0).length());
         }
         assert!(drift < 0.006, "the centre of mass moved {drift} m horizontally in free fall");
+    }
+
+    /// The observed torso velocity is the velocity the step ended with: with MuJoCo's Euler
+    /// integration the torso's centre of mass moved by exactly `v·dt` in a physics step, `v` its
+    /// velocity at the end of it. Rapier's `RigidBody::linvel` of a multibody link is the step's
+    /// start velocity instead (here 23 % off: the robot is falling onto its feet).
+    #[test]
+    fn body_velocity_is_the_end_of_step_velocity() {
+        let mut h = Humanoid::new();
+        h.set_deterministic_reset();
+        h.reset(0);
+        let torques = hinge_torques(&[0.5; 17]);
+        for _ in 0..3 {
+            h.rig.step_with_torques(&h.links, &torques);
+        }
+        let c0 = h.rig.body(0).unwrap().center_of_mass();
+        h.rig.step_with_torques(&h.links, &torques);
+        let c1 = h.rig.body(0).unwrap().center_of_mass();
+        let moved = (c1 - c0) / DT;
+        let (v, _) = h.rig.body_velocity(0);
+        let stale = h.rig.body(0).unwrap().linvel();
+        let err = (moved - v).length() / v.length();
+        println!("displacement/dt {moved:?}, body_velocity {v:?} ({err:.2e}), RigidBody::linvel {stale:?}");
+        assert!(err < 1e-3, "torso COM moved at {moved:?} m/s, body_velocity says {v:?}");
     }
 
     #[test]

@@ -29,13 +29,14 @@ fn finite(values: &[f32]) -> bool {
 }
 
 /// MuJoCo's free-joint `qpos` (origin position, quaternion w x y z) and `qvel` (origin velocity in
-/// world axes, angular velocity in body axes) of a root body.
-fn root_state(rb: &RigidBody) -> ([f32; 7], [f32; 6]) {
+/// world axes, angular velocity in body axes) of a root body whose centre of mass moves at `linvel`
+/// and which turns at `angvel` (world axes; `Rig::body_velocity`).
+fn root_state(rb: &RigidBody, linvel: Vector, angvel: Vector) -> ([f32; 7], [f32; 6]) {
     let p = rb.translation();
     let q = *rb.rotation();
-    let w = rb.angvel();
+    let w = angvel;
     // `linvel` is the centre-of-mass velocity; MuJoCo reports the body origin's.
-    let v = rb.linvel() + w.cross(p - rb.center_of_mass());
+    let v = linvel + w.cross(p - rb.center_of_mass());
     let wl = q.inverse() * w;
     ([p.x, p.y, p.z, q.w, q.x, q.y, q.z], [v.x, v.y, v.z, wl.x, wl.y, wl.z])
 }

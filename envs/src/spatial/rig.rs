@@ -421,8 +421,11 @@ impl Rig {
     pub(crate) fn energy(&self, links: &[Link]) -> crate::Energy {
         let g = self.world.gravity;
         let (mut kinetic, mut potential) = (0.0f64, 0.0f64);
-        for rb in self.bodies.iter().filter_map(|&b| self.world.bodies.get(b)) {
-            kinetic += f64::from(rb.kinetic_energy());
+        for (i, rb) in self.bodies.iter().enumerate().filter_map(|(i, &b)| Some((i, self.world.bodies.get(b)?))) {
+            let (v, w) = self.body_velocity(i);
+            let r = rapier3d::glamx::Mat3::from_quat(*rb.rotation());
+            let inertia = r * rb.mass_properties().local_mprops.reconstruct_inertia_matrix() * r.transpose();
+            kinetic += 0.5 * f64::from(rb.mass() * v.length_squared() + w.dot(inertia * w));
             potential -= f64::from(rb.mass() * g.dot(rb.center_of_mass()));
         }
         for (k, &(i, _)) in self.hinges.iter().enumerate() {
@@ -470,6 +473,24 @@ impl Rig {
     pub(crate) fn body(&self, i: usize) -> Option<&RigidBody> {
         self.world.bodies.get(self.bodies[i])
     }
+
+    /// The centre-of-mass velocity and angular velocity (world axes) of link `i` now, from the
+    /// multibody's generalized velocities. Rapier writes a link's `RigidBody` velocities only when
+    /// a step begins, so after a step `RigidBody::linvel`/`angvel` are the step's start velocities
+    /// (one physics step stale), and after `set_state` they are not set at all.
+    pub(crate) fn body_velocity(&self, i: usize) -> (Vector, Vector) {
+        let mb = self.multibody();
+        let v = mb.body_jacobian(self.link_ids[i]) * mb.generalized_velocity();
+        (Vector::new(v[0], v[1], v[2]), Vector::new(v[3], v[4], v[5]))
+    }
+
+    /// The MuJoCo-style `qpos` (origin position, quaternion w x y z) and `qvel` (origin velocity in
+    /// world axes, angular velocity in body axes) of link `i` (the root, for a free robot).
+    pub(crate) fn root_state(&self, i: usize) -> Option<([f32; 7], [f32; 6])> {
+        let rb = self.body(i)?;
+        let (v, w) = self.body_velocity(i);
+        Some(super::root_state(rb, v, w))
+    }
 }
 
 #[cfg(test)]
@@ -486,10 +507,9 @@ impl Rig {
 
     /// The largest centre-of-mass speed and angular speed over the robot's bodies.
     pub(crate) fn max_speeds(&self) -> (f32, f32) {
-        self.bodies
-            .iter()
-            .filter_map(|&b| self.world.bodies.get(b))
-            .fold((0.0, 0.0), |(v, w), rb| (f32::max(v, rb.linvel().length()), f32::max(w, rb.angvel().length())))
+        (0..self.bodies.len())
+            .map(|i| self.body_velocity(i))
+            .fold((0.0, 0.0), |(v, w), (lin, ang)| (f32::max(v, lin.length()), f32::max(w, ang.length())))
     }
 
     /// Link pairs (smaller index first) of the robot that touch each other now.

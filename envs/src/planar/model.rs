@@ -237,11 +237,10 @@ pub(crate) fn hopper() -> Model {
         // Every geom, the floor included, has the default class's solref .02 1, solimp .8 .8 .01
         // and margin 0.001.
         contacts: Some(MujocoContacts {
-            timeconst: 0.02,
-            dampratio: 1.0,
             solimp: [0.8, 0.8, 0.01, 0.5, 2.0],
             margin: 0.002,
             invweight: 0.067,
+            ..MujocoContacts::MUJOCO_DEFAULTS
         }),
         mujoco_contacts: true,
         // torso, thigh, leg, foot.
@@ -296,13 +295,7 @@ pub(crate) fn walker2d() -> Model {
     bodies.extend(leg(&["thigh", "leg", "foot"], 0.9, 1));
     bodies.extend(leg(&["thigh_left", "leg_left", "foot_left"], 1.9, 4));
     // MuJoCo's defaults: solref .02 1, solimp .9 .95 .001 .5 2, margin 0.
-    let contacts = MujocoContacts {
-        timeconst: 0.02,
-        dampratio: 1.0,
-        solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
-        margin: 0.0,
-        invweight: 0.092,
-    };
+    let contacts = MujocoContacts { invweight: 0.092, ..MujocoContacts::MUJOCO_DEFAULTS };
     Model {
         bodies,
         density: 1500.0,
@@ -353,13 +346,8 @@ pub(crate) fn halfcheetah() -> Model {
     let at = |o: [f32; 2], d: [f32; 2]| [o[0] + d[0], o[1] + d[1]];
     // The default class (floor included): solref .02 1, solimp 0 .8 .01; τ = 0.02 is also MuJoCo's
     // floor of 2·timestep.
-    let contacts = MujocoContacts {
-        timeconst: 0.02,
-        dampratio: 1.0,
-        solimp: [0.0, 0.8, 0.01, 0.5, 2.0],
-        margin: 0.0,
-        invweight: 0.255,
-    };
+    let contacts =
+        MujocoContacts { solimp: [0.0, 0.8, 0.01, 0.5, 2.0], invweight: 0.255, ..MujocoContacts::MUJOCO_DEFAULTS };
     Model {
         bodies: vec![
             BodyDef {

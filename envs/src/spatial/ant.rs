@@ -7,7 +7,7 @@
 //! torso axes, 8 hinge rates), hinges in MuJoCo's order hip_1, ankle_1, …, hip_4, ankle_4.
 
 use super::finite;
-use super::rig::{Attach, Hinge, Link, MUJOCO_DEFAULTS, Physics, Rig, Shape};
+use super::rig::{Attach, Hinge, Link, Physics, Rig, Shape};
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
 use rapier3d::prelude::*;
 
@@ -45,7 +45,8 @@ static SPEC_RAPIER_CONTACTS: EnvSpec = EnvSpec { name: "ant-rapier-contacts", ..
 /// 0.95 0.001; every geom, the floor's too, has `margin` 0.01, and MuJoCo 4 adds the two geoms'
 /// margins: contacts act within 0.02 m, measured from its `contact.includemargin`). `invweight`:
 /// the shins' `body_invweight0`, for a body without its own.
-const MUJOCO_CONTACTS: MujocoContacts = MujocoContacts { margin: 0.02, invweight: 3.9844, ..MUJOCO_DEFAULTS };
+const MUJOCO_CONTACTS: MujocoContacts =
+    MujocoContacts { margin: 0.02, invweight: 3.9844, ..MujocoContacts::MUJOCO_DEFAULTS };
 
 /// MuJoCo's soft joint limits of PGMORL's `ant.xml` (its defaults `solreflimit` 0.02 1,
 /// `solimplimit` 0.9 0.95 0.001, joint `margin` 0); `invweight`: the hips' `dof_invweight0`.

@@ -17,7 +17,7 @@
 //! contacts, limits and integration, the physics of every Humanoid result before session 13.
 
 use super::finite;
-use super::rig::{Attach, Hinge, Link, MUJOCO_DEFAULTS, Physics, Rig, Shape};
+use super::rig::{Attach, Hinge, Link, Physics, Rig, Shape, world_inertia};
 use crate::rng::SplitMix64;
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
 use rapier3d::prelude::*;
@@ -84,7 +84,8 @@ static SPEC_RAPIER_CONTACTS: EnvSpec = EnvSpec { name: "humanoid-rapier-contacts
 /// is 0 under the `Max` rule, and a pyramid with `μ = 0` is MuJoCo's single normal row); MuJoCo's
 /// `R` of a contact between two bodies has the sum of their `body_invweight0`. `invweight`: the
 /// feet's, for a body without its own.
-const MUJOCO_CONTACTS: MujocoContacts = MujocoContacts { margin: 0.002, invweight: 0.238, ..MUJOCO_DEFAULTS };
+const MUJOCO_CONTACTS: MujocoContacts =
+    MujocoContacts { margin: 0.002, invweight: 0.238, ..MujocoContacts::MUJOCO_DEFAULTS };
 
 /// MuJoCo's soft joint limits of PGMORL's `humanoid.xml` (defaults `solreflimit` 0.02 1,
 /// `solimplimit` 0.9 0.95 0.001, joint `margin` 0); each hinge has its own `dof_invweight0`.
@@ -376,8 +377,7 @@ impl Humanoid {
 /// `mass·(com − p)` and the mass.
 fn com_inertia(rb: &RigidBody, p: Vector) -> [f32; 10] {
     let m = rb.mass();
-    let r = rapier3d::glamx::Mat3::from_quat(*rb.rotation());
-    let i = r * rb.mass_properties().local_mprops.reconstruct_inertia_matrix() * r.transpose();
+    let i = world_inertia(rb);
     let d = rb.center_of_mass() - p;
     let c = |row: usize, col: usize| i.col(col)[row];
     [

@@ -146,15 +146,11 @@ impl PhysicsHooks for SelfCollision {
     }
 }
 
-/// MuJoCo's default `solref` (0.02 1) and `solimp` (0.9 0.95 0.001 0.5 2), the same for contacts
-/// and limits; a robot sets its own `margin` and fallback `invweight`.
-pub(crate) const MUJOCO_DEFAULTS: MujocoContacts = MujocoContacts {
-    timeconst: 0.02,
-    dampratio: 1.0,
-    solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
-    margin: 0.0,
-    invweight: 1.0,
-};
+/// A body's inertia tensor about its centre of mass, in world axes.
+pub(crate) fn world_inertia(rb: &RigidBody) -> rapier3d::glamx::Mat3 {
+    let r = rapier3d::glamx::Mat3::from_quat(*rb.rotation());
+    r * rb.mass_properties().local_mprops.reconstruct_inertia_matrix() * r.transpose()
+}
 
 /// The built world and the handles needed to drive and read it.
 pub(crate) struct Rig {
@@ -423,9 +419,7 @@ impl Rig {
         let (mut kinetic, mut potential) = (0.0f64, 0.0f64);
         for (i, rb) in self.bodies.iter().enumerate().filter_map(|(i, &b)| Some((i, self.world.bodies.get(b)?))) {
             let (v, w) = self.body_velocity(i);
-            let r = rapier3d::glamx::Mat3::from_quat(*rb.rotation());
-            let inertia = r * rb.mass_properties().local_mprops.reconstruct_inertia_matrix() * r.transpose();
-            kinetic += 0.5 * f64::from(rb.mass() * v.length_squared() + w.dot(inertia * w));
+            kinetic += 0.5 * f64::from(rb.mass() * v.length_squared() + w.dot(world_inertia(rb) * w));
             potential -= f64::from(rb.mass() * g.dot(rb.center_of_mass()));
         }
         for (k, &(i, _)) in self.hinges.iter().enumerate() {

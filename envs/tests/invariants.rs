@@ -205,8 +205,10 @@ fn no_energy_from_contacts_or_limits() {
     // where MuJoCo's own gains 0.66 J (ours with rapier's contacts 0 J). (Until session 13 the 3D
     // robots' kinetic energy was read from rapier's one-step-stale body velocities: the Ant 8.6e-2
     // and 0.15 J.)
-    // Walker2d ≤ 0.25 J, HalfCheetah ≤ 0.65 J with rapier's contacts over seven seeds (a regression
-    // guard; their default, MuJoCo's soft contacts, is checked in `mujoco_contacts_gain_no_energy`).
+    // Walker2d 4.3e-4 J, HalfCheetah 2.7e-4 J with rapier's contacts here (on the 10 km box floor
+    // until session 14, whose late contacts let a body sink and be pushed out: up to 0.25 and 0.65 J
+    // over seven seeds); their default, MuJoCo's soft contacts, is checked in
+    // `mujoco_contacts_gain_no_energy`.
     for a in [0.5f32, -1.0, 0.25] {
         let worst = ant_hold_unpaid(&[a; 8], 20);
         println!("ant held by {a}: largest unpaid energy gain {worst:.2e} J");
@@ -215,8 +217,8 @@ fn no_energy_from_contacts_or_limits() {
     for (name, skip, bound) in [
         ("ant", 20, 0.5),
         ("humanoid", 0, 1.5),
-        ("walker2d-rapier-contacts", 0, 1.0),
-        ("halfcheetah-rapier-contacts", 0, 2.0),
+        ("walker2d-rapier-contacts", 0, 0.01),
+        ("halfcheetah-rapier-contacts", 0, 0.01),
     ] {
         let worst = unpaid_energy(name, 5_000, skip, 0x9E37_79B9_7F4A_7C15);
         println!("{name}: largest unpaid energy gain {worst:.2e} J over 5000 steps");
@@ -243,10 +245,11 @@ fn mujoco_contacts_gain_no_energy() {
     // `MoEnv::energy` does not count, and gives it back as it rises, so `E − W` rises by up to that
     // energy. MuJoCo does the same: `scripts/agreement.py --energy` (this test's programme, numpy's
     // random actions) measures 1.75 J (Hopper), 2.21 J (Walker2d), 2.5e-5 J (HalfCheetah) for MuJoCo
-    // and 3.43, 2.04, 0.68 J for ours (with MuJoCo's soft limits; 3.52, 4.92, 1.15 J with hard ones).
-    // Measured here (other random actions): 3.43, 2.79, 0.32 J. The bounds (about twice that) catch a
-    // contact that pumps energy, which grows without bound.
-    for (name, bound) in [("hopper", 8.0), ("walker2d", 6.0), ("halfcheetah", 2.0)] {
+    // and 1.66, 2.03, 7.2e-5 J for ours. Measured here (other random actions): 1.19, 2.07, 1.0e-4 J.
+    // On the 10 km box floor (until session 14) ours gained 3.43, 2.04, 0.68 J there (3.43, 2.79,
+    // 0.32 J here): its late contacts let bodies sink and be pushed out. The bounds (about twice
+    // MuJoCo's) catch a contact that pumps energy, which grows without bound.
+    for (name, bound) in [("hopper", 4.0), ("walker2d", 5.0), ("halfcheetah", 0.01)] {
         let worst = unpaid_energy_of(Box::new(mujoco_contacts(name)), 5_000, 0, 0x9E37_79B9_7F4A_7C15);
         println!("{name}, MuJoCo contacts: largest unpaid energy gain {worst:.2e} J over 5000 steps");
         assert!(worst < bound, "{name} (MuJoCo contacts): gained {worst} J not done by the motors");

@@ -134,7 +134,8 @@ fn relative_error(achieved: &[f64], predicted: &[f32]) -> f64 {
 /// at the ray through each anchor and through the midpoint of each segment, the objectives achieved
 /// over 5 episodes (other seeds than the export's) are within 5 % (Euclidean, relative) of what the
 /// file predicts there (measured with the committed file, trained with MuJoCo's contacts and
-/// exported with `--max-spread 3`: 0.39–1.80 % over its 7 preferences, 5 anchors and 2 segments;
+/// exported with `--max-spread 3`, session 14's physics: 0.01–1.46 % over its 37 preferences, 20
+/// anchors and 17 segments (session 12's file: 0.39–1.80 % over 7);
 /// with every anchor kept, one that falls now and then missed by 7.7 %; `pgmorl
 /// verify` prints the same kind of table for any file). A preference switch in the
 /// middle of an episode moves the controller to the other end of the front without a fault.

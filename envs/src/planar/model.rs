@@ -75,6 +75,11 @@ pub(crate) struct Model {
     pub frame_skip: usize,
     /// Rapier sub-steps per physics step.
     pub solver_iterations: usize,
+    /// Gauss–Seidel sweeps per sub-step over MuJoCo's soft contacts and limits (rapier's
+    /// `num_internal_pgs_iterations`, with [`Model::mujoco_contacts`]; rapier's own contacts keep
+    /// its default 1): enough that the agreement suite's rows barely move with more, as MuJoCo
+    /// solves its constraints to convergence (`envs/README.md`, "Solver sweeps").
+    pub pgs_iterations: usize,
     pub gravity: bool,
     /// Floor friction, or `None` for no floor (Swimmer).
     pub floor_friction: Option<f32>,
@@ -230,6 +235,8 @@ pub(crate) fn hopper() -> Model {
         dt: 0.002,
         frame_skip: 5,
         solver_iterations: 2,
+        // Only the foot touches before it falls: 1 sweep is converged (the suite's rows unchanged up to 32).
+        pgs_iterations: 1,
         gravity: true,
         // The floor geom has MuJoCo's default friction 1; contacts take the max of the two geoms.
         floor_friction: Some(1.0),
@@ -307,6 +314,10 @@ pub(crate) fn walker2d() -> Model {
         dt: 0.002,
         frame_skip: 4,
         solver_iterations: 2,
+        // Feet pressed by hinges held on their limits converge slowly: with 1 sweep per sub-step `half`
+        // fell at 159 (MuJoCo 168), 16 gave 165, 24 166; `limit` fell at 201, 16 at 314, 24 at 265
+        // (MuJoCo 254–258, chaotic from 162).
+        pgs_iterations: 24,
         gravity: true,
         floor_friction: Some(0.7),
         multibody: true,
@@ -405,6 +416,10 @@ pub(crate) fn halfcheetah() -> Model {
         dt: 0.01,
         frame_skip: 5,
         solver_iterations: 1,
+        // One sub-step of 10 ms: with explicit Coriolis forces 1 sweep left the `gait` far from
+        // converged (x 0.13 m at its onset, 2 sweeps 0.42, 4 0.68, 8 0.71; MuJoCo 0.67) and the
+        // `sine` flipping late (step 210; 4 sweeps 156; MuJoCo 139–299).
+        pgs_iterations: 4,
         gravity: true,
         floor_friction: Some(0.4),
         multibody: true,
@@ -461,6 +476,7 @@ pub(crate) fn swimmer() -> Model {
         dt: 0.01,
         frame_skip: 4,
         solver_iterations: 4,
+        pgs_iterations: 1,
         gravity: false,
         floor_friction: None,
         multibody: false,

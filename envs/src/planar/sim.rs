@@ -43,6 +43,8 @@ pub(crate) struct Sim {
     torques: Vec<f32>,
     /// Motor work since the build (J): `Σ τ·Δθ` (relative hinge angles) over every physics step.
     work: f64,
+    /// The robot's multibody and each link's id in it (empty for impulse joints, the Swimmer).
+    multibody: Option<(MultibodyJointHandle, Vec<usize>)>,
 }
 
 /// Wraps an angle difference to `(-π, π]`.
@@ -119,8 +121,8 @@ impl Sim {
         world.gravity = if model.gravity { Vector::new(0.0, -9.81) } else { Vector::ZERO };
         world.integration_parameters.dt = model.dt;
         world.integration_parameters.num_solver_iterations = model.solver_iterations;
-        // Rapier's default CCD sweeps every fast body against the floor after each step. Against a
-        // 10 km thick floor with speculative contacts it changes nothing measurable (HalfCheetah
+        // Rapier's default CCD sweeps every fast body against the floor after each step. Against the
+        // floor with speculative contacts it changes nothing measurable (HalfCheetah
         // bang-bang, 100k steps: max depth 0.12–0.13 m without, 0.13–0.17 m with; 0.6 % of steps
         // deeper than 4 cm either way) and cost 4 % of a HalfCheetah step.
         world.integration_parameters.max_ccd_substeps = 0;
@@ -128,13 +130,21 @@ impl Sim {
         if model.mujoco_contacts {
             world.integration_parameters.mujoco_contacts = model.contacts;
             world.integration_parameters.mujoco_limits = model.limits;
+            world.integration_parameters.num_internal_pgs_iterations = model.pgs_iterations;
+            // Coriolis and centrifugal forces explicit, as MuJoCo's Euler (the HalfCheetah) and RK4
+            // (the Hopper, Walker2d) evaluate them, not rapier's linearly implicit term (issue 12).
+            world.integration_parameters.multibody_explicit_coriolis = model.multibody;
         }
         let robot_groups = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
         if let Some(friction) = model.floor_friction {
             let floor = world.insert_body(RigidBodyBuilder::fixed());
             world.insert_collider(
-                ColliderBuilder::cuboid(5000.0, 1.0)
-                    .translation(Vector::new(0.0, -1.0))
+                // A half-space, not a large box. Against the 10 km box the Hopper's flat-landing foot
+                // was found only 2 cm deep (its first landing dipped to 1.1855 m, MuJoCo's to 1.1995
+                // m; issue 12): rapier's contact recycling kept the foot's empty manifold while the
+                // foot fell, and parry's f32 GJK against a box that size is millimetres off. A
+                // half-space's contacts are computed in closed form and never recycled.
+                ColliderBuilder::halfspace(rapier2d::na::Unit::new_unchecked(Vector::Y))
                     .friction(friction)
                     .friction_combine_rule(CoefficientCombineRule::Max)
                     .collision_groups(InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And)),
@@ -238,6 +248,7 @@ impl Sim {
             mass_props,
             torques: vec![0.0; model.num_hinges()],
             work: 0.0,
+            multibody: None,
         };
         if model.multibody {
             sim.init_multibody(&qpos_noise, &qvel_noise);
@@ -280,6 +291,16 @@ impl Sim {
             disp[dof] = qpos_noise[i + 2];
             vel[dof] = qvel_noise[i + 2];
         }
+        // The root is link 0 of its multibody.
+        let mut link_ids = vec![0; self.links.len()];
+        for (id, l) in link_ids.iter_mut().zip(&self.links).skip(1) {
+            if let Some(JointHandle::Multibody(jh)) = l.joint
+                && let Some((_, link_id)) = self.world.multibody_joints.get(jh)
+            {
+                *id = link_id;
+            }
+        }
+        self.multibody = Some((h, link_ids));
         let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
         mb.apply_displacements(&disp);
         mb.generalized_velocity_mut().copy_from_slice(&vel);
@@ -384,11 +405,13 @@ impl Sim {
         let (mut kinetic, mut potential) = (0.0f64, 0.0f64);
         for (i, l) in self.links.iter().enumerate() {
             let rb = &self.world.bodies[l.body];
-            kinetic += f64::from(rb.kinetic_energy());
+            let (v, w) = self.body_velocity(i);
+            let inertia = rb.mass_properties().local_mprops.principal_inertia();
+            kinetic += 0.5 * f64::from(rb.mass() * v.length_squared() + inertia * w * w);
             potential -= f64::from(rb.mass() * g.dot(rb.center_of_mass()));
             if let Some(h) = self.model.bodies[i].hinge {
                 let p = l.parent.unwrap_or(0);
-                let w = f64::from(rb.angvel() - self.world.bodies[self.links[p].body].angvel());
+                let w = f64::from(w - self.body_velocity(p).1);
                 let q = f64::from(l.angle - self.links[p].angle);
                 // The Swimmer's impulse joints carry no armature (see the README's deviations).
                 let armature = if self.model.multibody { f64::from(h.armature) } else { 0.0 };
@@ -455,18 +478,36 @@ impl Sim {
     /// MuJoCo-style `qvel`: velocity of the root frame origin, root angular rate, hinge rates.
     pub(crate) fn qvel(&self) -> Vec<f32> {
         let root = &self.world.bodies[self.links[0].body];
+        let (v0, w0) = self.body_velocity(0);
         let r = root.rotation().transform_vector(self.root_origin_local);
-        let v = root.linvel() + cross(root.angvel(), r);
+        let v = v0 + cross(w0, r);
         let mut q = Vec::with_capacity(self.links.len() + 2);
         q.push(v.x);
         q.push(v.y);
-        q.push(self.model.root_sign * root.angvel());
-        for l in &self.links[1..] {
+        q.push(self.model.root_sign * w0);
+        for (i, l) in self.links.iter().enumerate().skip(1) {
             let p = l.parent.unwrap_or(0);
-            let w = self.world.bodies[l.body].angvel() - self.world.bodies[self.links[p].body].angvel();
-            q.push(self.model.hinge_sign * w);
+            q.push(self.model.hinge_sign * (self.body_velocity(i).1 - self.body_velocity(p).1));
         }
         q
+    }
+
+    /// Linear velocity of link `i`'s centre of mass and its angular rate, as the last step ended.
+    ///
+    /// Rapier writes a multibody link's `RigidBody` velocities only when a step begins, so after a
+    /// step they are the velocities it started with (one physics step stale, 0.01 s on the
+    /// HalfCheetah); the multibody's own generalized velocities are current, and `J·q̇` maps them
+    /// to the link. Impulse-jointed bodies (the Swimmer) are integrated as rigid bodies, whose
+    /// velocities are current.
+    fn body_velocity(&self, i: usize) -> (Vector, f32) {
+        if let Some((h, ids)) = &self.multibody
+            && let Some((mb, _)) = self.world.multibody_joints.get(*h)
+        {
+            let v = mb.body_jacobian(ids[i]) * mb.generalized_velocity();
+            return (Vector::new(v[0], v[1]), v[2]);
+        }
+        let rb = &self.world.bodies[self.links[i].body];
+        (rb.linvel(), rb.angvel())
     }
 
     /// x of MuJoCo's root frame origin (`qpos[0]` before subtracting the rest position).
@@ -494,10 +535,10 @@ impl Sim {
     pub(crate) fn max_speeds(&self) -> (f32, f32) {
         let mut lin = 0.0f32;
         let mut ang = 0.0f32;
-        for l in &self.links {
-            let rb = &self.world.bodies[l.body];
-            lin = lin.max(rb.linvel().length());
-            ang = ang.max(rb.angvel().abs());
+        for i in 0..self.links.len() {
+            let (v, w) = self.body_velocity(i);
+            lin = lin.max(v.length());
+            ang = ang.max(w.abs());
         }
         (lin, ang)
     }
@@ -513,7 +554,7 @@ impl Sim {
     /// Total linear momentum (kg·m/s), for conservation checks.
     #[cfg(test)]
     pub(crate) fn momentum(&self) -> Vector {
-        self.links.iter().map(|l| self.world.bodies[l.body].linvel() * l.mass).fold(Vector::ZERO, |a, b| a + b)
+        self.links.iter().enumerate().map(|(i, l)| self.body_velocity(i).0 * l.mass).fold(Vector::ZERO, |a, b| a + b)
     }
 
     /// Mass properties of every body.
@@ -600,11 +641,12 @@ mod tests {
 
     /// Rapier's free multibody does not conserve linear momentum under internal torques; the error is first
     /// order in the substep (rapier.md §5.3). Floating (no gravity, no floor) robots flailing with
-    /// `ctrl_k = sin(0.3 t + k)` for 5 s drift by (measured, rapier 0.36.1): Hopper 0.38 m, HalfCheetah
-    /// 0.47 m, Walker2d 1.6 m. On the floor, friction absorbs it; this guards against regressions.
+    /// `ctrl_k = sin(0.3 t + k)` for 5 s drift by (measured, session 14, explicit Coriolis forces):
+    /// Hopper 0.006 m, HalfCheetah 0.107 m, Walker2d 0.019 m (with rapier's linearly implicit term,
+    /// until then: 0.38, 0.47, 1.6 m). On the floor, friction absorbs it; this guards against regressions.
     #[test]
     fn floating_multibody_com_drift_stays_bounded() {
-        for (mut m, bound) in [(model::hopper(), 0.5), (model::halfcheetah(), 0.6), (model::walker2d(), 2.0)] {
+        for (mut m, bound) in [(model::hopper(), 0.02), (model::halfcheetah(), 0.25), (model::walker2d(), 0.05)] {
             m.gravity = false;
             m.floor_friction = None;
             let mut rng = SplitMix64::new(1);
@@ -626,6 +668,41 @@ mod tests {
             }
             let drift = (com(&sim) - c0).length();
             assert!(drift < bound, "{} links: COM drifted {drift} m in 5 s", m.bodies.len());
+        }
+    }
+
+    /// The observed `qvel` is the velocity the last step ended with: with one physics step per control
+    /// step, one solver substep and no contact or limit (whose position correction moves the bodies by
+    /// more than their velocity), `Δqpos/dt` over that step (semi-implicit Euler moves by the new
+    /// velocity). Rapier's multibody `RigidBody` velocities are the substep's start velocities. (The
+    /// Swimmer's impulse joints correct positions too, so its `Δqpos/dt` is not its velocity.)
+    #[test]
+    fn qvel_is_the_end_of_step_velocity() {
+        for m in [model::hopper(), model::walker2d(), model::halfcheetah()] {
+            let mut m = m;
+            m.frame_skip = 1;
+            m.solver_iterations = 1;
+            m.gravity = false;
+            m.floor_friction = None;
+            for b in &mut m.bodies {
+                if let Some(h) = &mut b.hinge {
+                    h.range = None;
+                }
+            }
+            let mut rng = SplitMix64::new(2);
+            let mut sim = Sim::new(&m, &mut rng, 0.0, 0.0, false);
+            let n = m.num_hinges();
+            let ctrl: Vec<f32> = (0..n).map(|k| if k % 2 == 0 { 0.5 } else { -0.4 }).collect();
+            for _ in 0..5 {
+                sim.step(&ctrl);
+            }
+            let q0 = sim.qpos();
+            sim.step(&ctrl);
+            let moved: Vec<f32> = sim.qpos().iter().zip(&q0).map(|(a, b)| (a - b) / m.dt).collect();
+            let qvel = sim.qvel();
+            let norm = qvel.iter().map(|v| v * v).sum::<f32>().sqrt();
+            let err = moved.iter().zip(&qvel).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt() / norm;
+            assert!(err < 1e-4, "{}: Δqpos/dt {moved:?}, qvel {qvel:?} ({err:.1e})", m.bodies[0].name);
         }
     }
 

@@ -43,7 +43,7 @@ pub(crate) struct Sim {
     torques: Vec<f32>,
     /// Motor work since the build (J): `Σ τ·Δθ` (relative hinge angles) over every physics step.
     work: f64,
-    /// The robot's multibody and each link's id in it (empty for impulse joints, the Swimmer).
+    /// The robot's multibody and each link's id in it (`None` for impulse joints, the Swimmer).
     multibody: Option<(MultibodyJointHandle, Vec<usize>)>,
 }
 
@@ -122,7 +122,7 @@ impl Sim {
         world.integration_parameters.dt = model.dt;
         world.integration_parameters.num_solver_iterations = model.solver_iterations;
         // Rapier's default CCD sweeps every fast body against the floor after each step. Against the
-        // floor with speculative contacts it changes nothing measurable (HalfCheetah
+        // floor (then a 10 km box) with speculative contacts it changes nothing measurable (HalfCheetah
         // bang-bang, 100k steps: max depth 0.12–0.13 m without, 0.13–0.17 m with; 0.6 % of steps
         // deeper than 4 cm either way) and cost 4 % of a HalfCheetah step.
         world.integration_parameters.max_ccd_substeps = 0;
@@ -142,8 +142,8 @@ impl Sim {
                 // A half-space, not a large box. Against the 10 km box the Hopper's flat-landing foot
                 // was found only 2 cm deep (its first landing dipped to 1.1855 m, MuJoCo's to 1.1995
                 // m; issue 12): rapier's contact recycling kept the foot's empty manifold while the
-                // foot fell, and parry's f32 GJK against a box that size is millimetres off. A
-                // half-space's contacts are computed in closed form and never recycled.
+                // foot fell, and parry's f32 GJK against a box that size is millimetres off. Against a
+                // half-space parry computes the contact in closed form, and the landing is MuJoCo's.
                 ColliderBuilder::halfspace(rapier2d::na::Unit::new_unchecked(Vector::Y))
                     .friction(friction)
                     .friction_combine_rule(CoefficientCombineRule::Max)
@@ -494,10 +494,10 @@ impl Sim {
 
     /// Linear velocity of link `i`'s centre of mass and its angular rate, as the last step ended.
     ///
-    /// Rapier writes a multibody link's `RigidBody` velocities only when a step begins, so after a
-    /// step they are the velocities it started with (one physics step stale, 0.01 s on the
-    /// HalfCheetah); the multibody's own generalized velocities are current, and `J·q̇` maps them
-    /// to the link. Impulse-jointed bodies (the Swimmer) are integrated as rigid bodies, whose
+    /// Rapier writes a multibody link's `RigidBody` velocities only when a substep begins, so after
+    /// a step they are those its last substep started with (half a physics step stale on the Hopper
+    /// and Walker2d, the whole 10 ms step on the HalfCheetah); the multibody's own generalized
+    /// velocities are current, and `J·q̇` maps them to the link. Impulse-jointed bodies (the Swimmer) are integrated as rigid bodies, whose
     /// velocities are current.
     fn body_velocity(&self, i: usize) -> (Vector, f32) {
         if let Some((h, ids)) = &self.multibody

@@ -264,6 +264,15 @@ impl Sim {
     /// Sets MuJoCo parameters on the multibody DoFs and applies the initial-state noise.
     fn init_multibody(&mut self, qpos_noise: &[f32], qvel_noise: &[f32]) {
         let Some(JointHandle::Multibody(h)) = self.links.iter().find_map(|l| l.joint) else { return };
+        // Each link's id in the multibody; the root is its link 0.
+        let mut link_ids = vec![0; self.links.len()];
+        for (id, l) in link_ids.iter_mut().zip(&self.links).skip(1) {
+            if let Some(JointHandle::Multibody(jh)) = l.joint
+                && let Some((_, link_id)) = self.world.multibody_joints.get(jh)
+            {
+                *id = link_id;
+            }
+        }
         let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
         // A new multibody's root only becomes a free joint (3 extra DoFs, taking the body pose) at its
         // first forward kinematics; do it now so the DoF indices below are final.
@@ -278,11 +287,9 @@ impl Sim {
             disp[k] = qpos_noise[k];
             vel[k] = qvel_noise[k];
         }
-        for (i, def) in self.model.bodies.iter().enumerate() {
-            let (Some(hinge), Some(JointHandle::Multibody(jh))) = (def.hinge, self.links[i].joint) else { continue };
-            let Some((_, link_id)) = self.world.multibody_joints.get(jh) else { continue };
-            let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
-            let Some(link) = mb.link(link_id) else { continue };
+        for (i, def) in self.model.bodies.iter().enumerate().skip(1) {
+            let (Some(hinge), Some(JointHandle::Multibody(_))) = (def.hinge, self.links[i].joint) else { continue };
+            let Some(link) = mb.link(link_ids[i]) else { continue };
             let dof = link.assembly_id();
             mb.damping_mut()[dof] = hinge.damping;
             mb.armature_mut()[dof] = hinge.armature;
@@ -291,34 +298,11 @@ impl Sim {
             disp[dof] = qpos_noise[i + 2];
             vel[dof] = qvel_noise[i + 2];
         }
-        // The root is link 0 of its multibody.
-        let mut link_ids = vec![0; self.links.len()];
-        for (id, l) in link_ids.iter_mut().zip(&self.links).skip(1) {
-            if let Some(JointHandle::Multibody(jh)) = l.joint
-                && let Some((_, link_id)) = self.world.multibody_joints.get(jh)
-            {
-                *id = link_id;
-            }
-        }
-        self.multibody = Some((h, link_ids));
-        let Some((mb, _)) = self.world.multibody_joints.get_mut(h) else { return };
         mb.apply_displacements(&disp);
         mb.generalized_velocity_mut().copy_from_slice(&vel);
         mb.forward_kinematics(&self.world.bodies, false);
         mb.update_rigid_bodies(&mut self.world.bodies, true);
-        // Rigid-body velocities are only refreshed by the next step; set them now so the first observation
-        // is consistent with the state.
-        let mut q_dot = vec![0.0f32; self.links.len() + 2];
-        q_dot[..3].copy_from_slice(&vel[..3]);
-        for (i, l) in self.links.iter().enumerate().skip(1) {
-            if let Some(JointHandle::Multibody(jh)) = l.joint
-                && let Some((mb, link_id)) = self.world.multibody_joints.get(jh)
-                && let Some(link) = mb.link(link_id)
-            {
-                q_dot[i + 2] = vel[link.assembly_id()];
-            }
-        }
-        self.set_chain_velocities(&q_dot);
+        self.multibody = Some((h, link_ids));
     }
 
     /// Sets every body's velocity from generalized velocities in rapier sign: root (vx, vy, ω) of its
@@ -403,15 +387,15 @@ impl Sim {
     pub(crate) fn energy(&self) -> crate::Energy {
         let g = self.world.gravity;
         let (mut kinetic, mut potential) = (0.0f64, 0.0f64);
-        for (i, l) in self.links.iter().enumerate() {
+        let vels = self.body_velocities();
+        for (i, (l, &(v, w))) in self.links.iter().zip(&vels).enumerate() {
             let rb = &self.world.bodies[l.body];
-            let (v, w) = self.body_velocity(i);
             let inertia = rb.mass_properties().local_mprops.principal_inertia();
             kinetic += 0.5 * f64::from(rb.mass() * v.length_squared() + inertia * w * w);
             potential -= f64::from(rb.mass() * g.dot(rb.center_of_mass()));
             if let Some(h) = self.model.bodies[i].hinge {
                 let p = l.parent.unwrap_or(0);
-                let w = f64::from(w - self.body_velocity(p).1);
+                let w = f64::from(w - vels[p].1);
                 let q = f64::from(l.angle - self.links[p].angle);
                 // The Swimmer's impulse joints carry no armature (see the README's deviations).
                 let armature = if self.model.multibody { f64::from(h.armature) } else { 0.0 };
@@ -478,7 +462,8 @@ impl Sim {
     /// MuJoCo-style `qvel`: velocity of the root frame origin, root angular rate, hinge rates.
     pub(crate) fn qvel(&self) -> Vec<f32> {
         let root = &self.world.bodies[self.links[0].body];
-        let (v0, w0) = self.body_velocity(0);
+        let vels = self.body_velocities();
+        let (v0, w0) = vels[0];
         let r = root.rotation().transform_vector(self.root_origin_local);
         let v = v0 + cross(w0, r);
         let mut q = Vec::with_capacity(self.links.len() + 2);
@@ -487,27 +472,31 @@ impl Sim {
         q.push(self.model.root_sign * w0);
         for (i, l) in self.links.iter().enumerate().skip(1) {
             let p = l.parent.unwrap_or(0);
-            q.push(self.model.hinge_sign * (self.body_velocity(i).1 - self.body_velocity(p).1));
+            q.push(self.model.hinge_sign * (vels[i].1 - vels[p].1));
         }
         q
     }
 
-    /// Linear velocity of link `i`'s centre of mass and its angular rate, as the last step ended.
+    /// Linear velocity of each link's centre of mass and its angular rate, as the last step ended.
     ///
     /// Rapier writes a multibody link's `RigidBody` velocities only when a substep begins, so after
     /// a step they are those its last substep started with (half a physics step stale on the Hopper
     /// and Walker2d, the whole 10 ms step on the HalfCheetah); the multibody's own generalized
-    /// velocities are current, and `J·q̇` maps them to the link. Impulse-jointed bodies (the Swimmer) are integrated as rigid bodies, whose
-    /// velocities are current.
-    fn body_velocity(&self, i: usize) -> (Vector, f32) {
+    /// velocities are current, and `J·q̇` maps them to the link. Impulse-jointed bodies (the
+    /// Swimmer) are integrated as rigid bodies, whose velocities are current.
+    fn body_velocities(&self) -> Vec<(Vector, f32)> {
         if let Some((h, ids)) = &self.multibody
             && let Some((mb, _)) = self.world.multibody_joints.get(*h)
         {
-            let v = mb.body_jacobian(ids[i]) * mb.generalized_velocity();
-            return (Vector::new(v[0], v[1]), v[2]);
+            return ids
+                .iter()
+                .map(|&id| {
+                    let v = mb.body_jacobian(id) * mb.generalized_velocity();
+                    (Vector::new(v[0], v[1]), v[2])
+                })
+                .collect();
         }
-        let rb = &self.world.bodies[self.links[i].body];
-        (rb.linvel(), rb.angvel())
+        self.links.iter().map(|l| (self.world.bodies[l.body].linvel(), self.world.bodies[l.body].angvel())).collect()
     }
 
     /// x of MuJoCo's root frame origin (`qpos[0]` before subtracting the rest position).
@@ -535,8 +524,7 @@ impl Sim {
     pub(crate) fn max_speeds(&self) -> (f32, f32) {
         let mut lin = 0.0f32;
         let mut ang = 0.0f32;
-        for i in 0..self.links.len() {
-            let (v, w) = self.body_velocity(i);
+        for (v, w) in self.body_velocities() {
             lin = lin.max(v.length());
             ang = ang.max(w.abs());
         }
@@ -554,7 +542,7 @@ impl Sim {
     /// Total linear momentum (kg·m/s), for conservation checks.
     #[cfg(test)]
     pub(crate) fn momentum(&self) -> Vector {
-        self.links.iter().enumerate().map(|(i, l)| self.body_velocity(i).0 * l.mass).fold(Vector::ZERO, |a, b| a + b)
+        self.links.iter().zip(self.body_velocities()).map(|(l, (v, _))| v * l.mass).fold(Vector::ZERO, |a, b| a + b)
     }
 
     /// Mass properties of every body.

@@ -9,7 +9,8 @@ Setup (throwaway venv, never committed; nothing here needs the network once it e
 
 Options: `--agreement BIN` (default: $CARGO_TARGET_DIR/release/agreement or target/release/agreement),
 `--only ROBOT[,ROBOT]`, `--copies N` (perturbed MuJoCo copies, default 5), `--eps E` (their perturbation,
-default 1e-6), `--json FILE` (every row with its raw figures), `--rapier-contacts` (our robots with
+default 1e-6), `--samples N` (episodes per side and timestep for a departing case, default 30),
+`--self-test DIV`, `--json FILE` (every row with its raw figures), `--rapier-contacts` (our robots with
 rapier's own contacts and limits instead of MuJoCo's soft ones, their default; the physics of the
 results committed before it became the default).
 
@@ -25,18 +26,26 @@ What it does, per (robot, program):
   Actions are given in normalised units [-1, 1]; MuJoCo's ctrl is that times the Hopper's ctrl range
   (2, 2, 4), as our envs scale it.
 * Sensitivity: N copies of the MuJoCo run from qpos0 + U(+-eps) on every position coordinate (not the
-  Ant's and the Humanoid's quaternion). The chaotic onset is the first step where a copy's torso (x, z),
-  (x, y, z) for the Ant, (the centre of mass's x displacement, torso z) for the Humanoid, is more than 1 cm from the
-  unperturbed one (over the steps both ran); "spread" is the range of
-  episode lengths and objective sums over the unperturbed run and its copies.
-* Verdict: a case is chaotic if it has an onset, otherwise not.
-  - Not chaotic: PASS if the episode length is within max(10 %, spread) of MuJoCo's, and every objective
-    sum is within max(10 % of |MuJoCo's|, spread, 0.01 per step) of MuJoCo's.
-  - Chaotic: PASS if over the pre-chaos window (steps before the onset) every objective sum agrees by the
-    same rule, and the whole episode's length and sums lie in MuJoCo's spread widened by 10 %.
-  The torso distance (max and mean |delta| over the compared window: the pre-chaos window, or both
-  episodes' common length) and x at the window's end are reported, not judged: the objective sums carry
-  the alive bonus, which makes them lenient about speed.
+  Ant's and the Humanoid's quaternion), and one run at half the timestep (the same integrator, twice the
+  frame skip). A copy departs at the first step where its torso (x, z), (x, y, z) for the Ant, (the
+  centre of mass's x displacement, torso z) for the Humanoid, is more than 1 cm from the unperturbed
+  run's (over the steps both ran): the table reports the first departure of the eps copies (the chaotic
+  onset) and of the half-timestep run; "spread" is the range of episode lengths and objective sums over
+  the unperturbed run and all its copies.
+* Verdict:
+  - No departure: PASS if the episode length is within max(10 %, spread) of MuJoCo's, and every
+    objective sum is within max(10 % of |MuJoCo's|, spread, 0.01 per step) of MuJoCo's.
+  - A departure (the case is chaotic, or MuJoCo's own truncation error moves it): PASS if over the
+    window before the first departure every objective sum agrees by the same rule, and past it the
+    outcome distributions agree: `--samples` episodes of ours from resets perturbed by U(+-eps)
+    (`agreement --reset-noise`) against as many of MuJoCo's at each of its timestep, half and a quarter
+    of it; our median episode length and every median objective sum must lie between MuJoCo's 25th and
+    75th percentiles widened by 10 % (sums also by 0.01 per step). The former rule (our one episode
+    inside the spread widened by 10 %) is counted, not judged: 6 draws of a chaotic outcome say little.
+  - `--self-test DIV` judges MuJoCo at timestep/DIV (8: outside the reference) in place of ours.
+  The torso distance (max and mean |delta| over the compared window: before the first departure, or
+  both episodes' common length) and x at the window's end are reported, not judged: the objective sums
+  carry the alive bonus, which makes them lenient about speed.
 """
 
 import argparse
@@ -54,6 +63,7 @@ import numpy as np
 ASSETS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "agreement-assets")
 HORIZON = 500
 DIVERGE = 0.01  # m: torso distance that marks the chaotic onset
+REFERENCE_DIVS = (1, 2, 4)  # MuJoCo's timestep divided by these: the reference distribution of a departing case
 
 # ---------------------------------------------------------------- PGMORL's environments (environments/*.py)
 
@@ -239,6 +249,7 @@ class Mj:
         d0 = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, d0)
         self.com0 = self.com(d0)
+        self._refined = {}
 
     def com(self, d):
         m = self.model.body_mass
@@ -254,9 +265,20 @@ class Mj:
             return np.array([self.com(d)[0] - self.com0[0], d.qpos[2]])
         return np.array([d.qpos[0], d.qpos[1]])
 
-    def run(self, actions, perturb=None):
-        """One episode; `perturb` is added to qpos0 (after which the Ant's quaternion is renormalised)."""
-        m, mj = self.model, self.mujoco
+    def refined(self, div):
+        """The model at timestep/`div` (the same integrator; `div` times the frame skip keeps the control
+        period), cached."""
+        if div not in self._refined:
+            m = self.mujoco.MjModel.from_xml_string(load_xml(self.cfg["xml"]))
+            m.opt.timestep = self.model.opt.timestep / div
+            self._refined[div] = m
+        return self._refined[div]
+
+    def run(self, actions, perturb=None, div=1):
+        """One episode; `perturb` is added to qpos0 (after which the Ant's quaternion is renormalised);
+        `div` > 1 runs the model at timestep/div with div times the frame skip."""
+        m, mj = (self.model if div == 1 else self.refined(div)), self.mujoco
+        skip = self.cfg["skip"] * div
         d = mj.MjData(m)
         d.qpos[:] = m.qpos0
         d.qvel[:] = 0.0
@@ -272,7 +294,7 @@ class Mj:
             ctrl = np.clip(raw, lo, hi)
             before = self.state(d)
             d.ctrl[:] = ctrl
-            for _ in range(self.cfg["skip"]):
+            for _ in range(skip):
                 mj.mj_step(m, d)
             after = self.state(d)
             rewards.append(self.cfg["rew"](before, after, init_qpos, raw if self.cfg.get("raw_ctrl") else ctrl,
@@ -286,19 +308,22 @@ class Mj:
 # ---------------------------------------------------------------- our side
 
 
-def run_ours(binary, robot, actions, mujoco_contacts=True):
-    """One `agreement` run (one episode at most): its JSON line per step."""
+def run_ours(binary, robot, actions, mujoco_contacts=True, noise=None):
+    """One `agreement` run (one episode at most): its JSON line per step. `noise`: `(eps, seed)`, a reset
+    perturbed by U(±eps) on every position coordinate but a free root's quaternion."""
     text = "\n".join(" ".join(repr(float(a)) for a in row) for row in actions) + "\n"
     extra = ["--rapier-contacts"] if not mujoco_contacts else []
+    if noise is not None:
+        extra += ["--reset-noise", repr(float(noise[0])), "--seed", str(noise[1])]
     p = subprocess.run([binary, "--env", robot] + extra, input=text, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"{binary} --env {robot}: exit {p.returncode}: {p.stderr.strip()}")
     return [json.loads(line) for line in p.stdout.splitlines()]
 
 
-def ours(binary, robot, actions, mujoco_contacts=True):
+def ours(binary, robot, actions, mujoco_contacts=True, noise=None):
     rewards, torso = [], []
-    for row in run_ours(binary, robot, actions, mujoco_contacts):
+    for row in run_ours(binary, robot, actions, mujoco_contacts, noise):
         rewards.append([math.nan if r is None else r for r in row["r"]])
         pos = [math.nan if v is None else v for v in row["pos"]]
         torso.append(pos if robot in FREE_ROOT else pos[:2])
@@ -324,23 +349,40 @@ def sum_tol(mj_sum, spread, steps):
     return max(0.1 * abs(mj_sum), spread, 0.01 * steps)
 
 
-def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True):
+def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True, samples=30, self_test=None):
+    """One case. `self_test`: a timestep divisor; "ours" is then MuJoCo itself at timestep/self_test."""
     n_act = mj.model.nu
     actions = [prog(k, mj.dt) for k in range(HORIZON)]
     r_mj, x_mj = mj.run(actions)
     # Each case draws its own perturbations, so adding or removing a case changes no other row.
-    rng = np.random.default_rng([12, zlib.crc32(f"{robot}/{desc[0]}".encode())])
-    perturbed = []
-    for _ in range(copies):
-        dq = rng.uniform(-eps, eps, size=mj.model.nq)
+    case = zlib.crc32(f"{robot}/{desc[0]}".encode())
+    rng = np.random.default_rng([12, case])
+
+    def draw(gen):
+        dq = gen.uniform(-eps, eps, size=mj.model.nq)
         if robot in FREE_ROOT:
             dq[3:7] = 0.0  # the root quaternion stays exact
-        perturbed.append(mj.run(actions, dq))
-    r_rs, x_rs = ours(binary, robot, actions, mujoco_contacts)
+        return dq
+
+    perturbed = [mj.run(actions, draw(rng)) for _ in range(copies)]
+    halved = mj.run(actions, div=2)
+    if self_test:
+        r_rs, x_rs = mj.run(actions, div=self_test)
+        own = np.random.default_rng([13, case])
+
+        def our_sample(_k):
+            return mj.run(actions, draw(own), div=self_test)
+    else:
+        r_rs, x_rs = ours(binary, robot, actions, mujoco_contacts)
+
+        def our_sample(k):
+            return ours(binary, robot, actions, mujoco_contacts, (eps, k))
     assert r_rs.shape[1] == r_mj.shape[1] and n_act == len(actions[0])
 
     chaos = onset(x_mj, [t for _, t in perturbed])
-    runs = [(r_mj, x_mj)] + perturbed
+    coarse = onset(x_mj, [halved[1]])
+    sensitive = min((o for o in (chaos, coarse) if o is not None), default=None)
+    runs = [(r_mj, x_mj)] + perturbed + [halved]
     lens = [len(r) for r, _ in runs]
     sums = np.array([r.sum(axis=0) for r, _ in runs])
     len_lo, len_hi = min(lens), max(lens)
@@ -348,8 +390,8 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True):
     L_mj, L_rs = len(r_mj), len(r_rs)
     S_mj, S_rs = r_mj.sum(axis=0), r_rs.sum(axis=0)
 
-    # compared window: before the chaotic onset (the onset step itself excluded), else the common length
-    win = min(L_mj, L_rs) if chaos is None else min(chaos - 1, L_mj, L_rs)
+    # compared window: before the first departure (the onset step itself excluded), else the common length
+    win = min(L_mj, L_rs) if sensitive is None else min(sensitive - 1, L_mj, L_rs)
     if win > 0:
         d = np.linalg.norm(x_rs[:win] - x_mj[:win], axis=1)
         dmax, dmean = float(d.max()), float(d.mean())
@@ -357,21 +399,42 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True):
     else:
         dmax = dmean = xw_mj = xw_rs = float("nan")
 
-    checks = []
-    if chaos is None:
+    checks, spread_rule, dist = [], None, None
+    if sensitive is None:
         checks.append(abs(L_rs - L_mj) <= max(0.1 * L_mj, len_hi - len_lo))
         for i in range(len(S_mj)):
             checks.append(abs(S_rs[i] - S_mj[i]) <= sum_tol(S_mj[i], s_hi[i] - s_lo[i], L_mj))
-        kind = "no"
     else:
         w_mj, w_rs = r_mj[:win].sum(axis=0), r_rs[:win].sum(axis=0)
         for i in range(len(S_mj)):
             checks.append(win > 0 and abs(w_rs[i] - w_mj[i]) <= sum_tol(w_mj[i], 0.0, win))
-        checks.append(len_lo - 0.1 * len_lo <= L_rs <= len_hi + 0.1 * len_hi)
+        # The former rule, reported only: our one episode inside the range of MuJoCo's few.
+        spread_rule = [len_lo - 0.1 * len_lo <= L_rs <= len_hi + 0.1 * len_hi]
         for i in range(len(S_mj)):
             pad = max(0.1 * max(abs(s_lo[i]), abs(s_hi[i])), 0.01 * L_mj)
-            checks.append(s_lo[i] - pad <= S_rs[i] <= s_hi[i] + pad)
-        kind = f"from {chaos}"
+            spread_rule.append(s_lo[i] - pad <= S_rs[i] <= s_hi[i] + pad)
+        spread_rule = bool(all(spread_rule))
+        # Past the departure an episode is one draw from a distribution: compare distributions. MuJoCo's
+        # is what it gives itself under negligible numerical changes: `samples` episodes from resets
+        # perturbed by U(±eps) at each of its timestep, half and a quarter of it (REFERENCE_DIVS);
+        # ours, `samples` episodes from perturbed resets.
+        mj_runs = perturbed + [mj.run(actions, draw(rng)) for _ in range(max(0, samples - copies))]
+        for div in REFERENCE_DIVS[1:]:
+            mj_runs += [mj.run(actions, draw(rng), div=div) for _ in range(samples)]
+        our_runs = [our_sample(k) for k in range(samples)]
+
+        def outcome(rs):
+            return np.array([[len(r)] + list(r.sum(axis=0)) for r, _ in rs], dtype=float)
+
+        o_mj, o_rs = outcome(mj_runs), outcome(our_runs)
+        q_mj = np.percentile(o_mj, [25, 50, 75], axis=0)
+        med_rs = np.median(o_rs, axis=0)
+        for i in range(o_mj.shape[1]):
+            q1, q3 = q_mj[0][i], q_mj[2][i]
+            pad = 0.1 * max(abs(q1), abs(q3)) if i == 0 else max(0.1 * max(abs(q1), abs(q3)), 0.01 * L_mj)
+            checks.append(q1 - pad <= med_rs[i] <= q3 + pad)
+        dist = {"samples": samples, "mujoco_episodes": len(mj_runs), "mujoco_quartiles": q_mj.tolist(), "ours_median": med_rs.tolist(),
+                "ours_quartiles": np.percentile(o_rs, [25, 50, 75], axis=0).tolist()}
     return {
         "robot": robot,
         "program": desc[0],
@@ -383,13 +446,17 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True):
         "sums_mujoco": S_mj.tolist(),
         "sums_mujoco_spread": [s_lo.tolist(), s_hi.tolist()],
         "sums_ours": S_rs.tolist(),
+        "steps_half_timestep": len(halved[0]),
+        "sums_half_timestep": halved[0].sum(axis=0).tolist(),
         "chaotic_onset": chaos,
-        "chaotic": kind,
+        "timestep_onset": coarse,
         "window": win,
         "torso_dist_max": dmax,
         "torso_dist_mean": dmean,
         "x_window_end_mujoco": xw_mj,
         "x_window_end_ours": xw_rs,
+        "distribution": dist,
+        "spread_rule_pass": spread_rule,
         "pass": bool(all(checks)),
     }
 
@@ -491,8 +558,9 @@ def fmt_range(lo, hi, digits=1):
 
 def print_table(rows):
     print("| robot | program | steps MuJoCo [spread] / ours | objective sums MuJoCo [spread] / ours "
-          "| chaotic | window | torso Δ max / mean (m) | x at window end MuJoCo / ours (m) | verdict |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "| departs from: ±eps / dt/2 | window | torso Δ max / mean (m) | x at window end MuJoCo / ours (m) "
+          "| past the departure: median MuJoCo [quartiles] (3N episodes) / ours (N) | verdict |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         lo, hi = r["steps_mujoco_spread"]
         steps = f"{r['steps_mujoco']}{fmt_range(lo, hi, 0) if lo != hi else ''} / {r['steps_ours']}"
@@ -500,10 +568,21 @@ def print_table(rows):
         for i, name in enumerate(r["objectives"]):
             slo, shi = r["sums_mujoco_spread"][0][i], r["sums_mujoco_spread"][1][i]
             objs.append(f"{name} {r['sums_mujoco'][i]:.1f}{fmt_range(slo, shi)} / {r['sums_ours'][i]:.1f}")
+        dist = r["distribution"]
+        if dist is None:
+            spread = ""
+        else:
+            q, med = dist["mujoco_quartiles"], dist["ours_median"]
+            names = ["steps"] + r["objectives"]
+            digits = [0] + [1] * len(r["objectives"])
+            spread = f"N = {dist['samples']}: " + "; ".join(
+                f"{n} {q[1][i]:.{g}f} [{q[0][i]:.{g}f}, {q[2][i]:.{g}f}] / {med[i]:.{g}f}"
+                for i, (n, g) in enumerate(zip(names, digits)))
+        departs = f"{r['chaotic_onset'] or '–'} / {r['timestep_onset'] or '–'}"
         verdict = "PASS" if r["pass"] else "**FAIL**"
-        print(f"| {r['robot']} | {r['program']} | {steps} | {'; '.join(objs)} | {r['chaotic']} | {r['window']} "
+        print(f"| {r['robot']} | {r['program']} | {steps} | {'; '.join(objs)} | {departs} | {r['window']} "
               f"| {r['torso_dist_max']:.3f} / {r['torso_dist_mean']:.3f} "
-              f"| {r['x_window_end_mujoco']:.2f} / {r['x_window_end_ours']:.2f} | {verdict} |")
+              f"| {r['x_window_end_mujoco']:.2f} / {r['x_window_end_ours']:.2f} | {spread} | {verdict} |")
 
 
 def default_binary():
@@ -517,6 +596,11 @@ def main():
     ap.add_argument("--only", help="comma-separated robots (default: all)")
     ap.add_argument("--copies", type=int, default=5)
     ap.add_argument("--eps", type=float, default=1e-6)
+    ap.add_argument("--samples", type=int, default=30,
+                    help="perturbed episodes of ours, and of MuJoCo per timestep, for the cases that depart "
+                         "(default 30)")
+    ap.add_argument("--self-test", type=int, metavar="DIV",
+                    help="judge MuJoCo itself at timestep/DIV in place of ours (the suite's own check)")
     ap.add_argument("--json", help="also write every row to this JSON file")
     ap.add_argument("--rapier-contacts", action="store_true",
                     help="our planar robots with rapier's contacts instead of MuJoCo's soft contact model, "
@@ -549,15 +633,21 @@ def main():
         mj = Mj(robot)
         for name, desc, prog in programs(robot, mj.model.nu):
             rows.append(compare(robot, prog, (name, desc), mj, binary, args.copies, args.eps,
-                                not args.rapier_contacts))
+                                not args.rapier_contacts, args.samples, args.self_test))
     contacts = "rapier's contacts" if args.rapier_contacts else "MuJoCo's soft contacts"
-    print(f"MuJoCo {mujoco.__version__}; PGMORL XMLs; horizon {HORIZON}; {args.copies} copies at ±{args.eps:g}; "
-          f"ours with {contacts}")
+    us = f"MuJoCo at timestep/{args.self_test} in place of ours" if args.self_test else f"ours with {contacts}"
+    print(f"MuJoCo {mujoco.__version__}; PGMORL XMLs; horizon {HORIZON}; {args.copies} copies at ±{args.eps:g} "
+          f"and one at half the timestep; where a copy departs, {args.samples} perturbed episodes of ours against "
+          f"{args.samples} of MuJoCo at each of its timestep, half and a quarter of it; {us}")
     print()
     print_table(rows)
     n_pass = sum(r["pass"] for r in rows)
     print()
     print(f"{n_pass} of {len(rows)} cases pass.")
+    old = [r for r in rows if r["spread_rule_pass"] is not None]
+    if old:
+        print(f"(Of the {len(old)} cases that depart, {sum(r['spread_rule_pass'] for r in old)} would also pass the "
+              "former rule: the one unperturbed episode inside the range of MuJoCo's copies, widened by 10 %.)")
     if json_path:
         with open(json_path, "w") as f:
             json.dump(rows, f, indent=1)

@@ -99,6 +99,15 @@ pub trait MoEnv: Send {
     fn set_deterministic_reset(&mut self) -> bool {
         false
     }
+    /// Perturbs the reset state, from the next [`MoEnv::reset`] on: every position coordinate of
+    /// the reset pose except a free root's orientation gets uniform noise of half-width `scale`,
+    /// drawn from the reset's seed (velocities stay zero), if the environment supports it; returns
+    /// whether it does. For sensitivity studies (the agreement suite's chaotic cases, issue 12) on
+    /// environments that reset deterministically; `scale` 0 restores the unperturbed reset.
+    fn set_position_noise(&mut self, scale: f32) -> bool {
+        let _ = scale;
+        false
+    }
     /// The robot's mechanical energy and the motors' work since the last reset, for physics checks
     /// (energy bounds in the tests); `None` if the environment does not track them.
     fn energy(&self) -> Option<Energy> {

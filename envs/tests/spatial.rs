@@ -86,6 +86,36 @@ fn humanoid_reset_noise_comes_from_the_seed_and_ant_reset_is_deterministic() {
     assert_eq!(ant.reset(1), ant.reset(2));
 }
 
+/// `MoEnv::set_position_noise` (the agreement suite's perturbed resets): the Ant's and the
+/// Humanoid's torso position and hinge angles move by at most the noise, the quaternion and the
+/// velocities not at all; the same seed gives the same state, scale 0 gives `qpos0` back.
+#[test]
+fn position_noise_perturbs_positions_alone_from_the_seed() {
+    let eps = 1e-3;
+    for (name, hinges) in [("ant", 8), ("humanoid", 17)] {
+        let mut e = env(name);
+        e.set_deterministic_reset();
+        let rest = e.reset(0);
+        assert!(e.set_position_noise(eps), "{name}");
+        let (a, b, a2) = (e.reset(1), e.reset(2), e.reset(1));
+        assert_eq!(a, a2, "{name}: same seed, same state");
+        assert_ne!(a, b, "{name}");
+        // Observation: z, quaternion (4), hinge angles, then velocities; the Humanoid appends more.
+        let moved = |o: &[f32], i: usize| (o[i] - rest[i]).abs();
+        assert!(moved(&a, 0) <= eps * 1.01 && moved(&a, 0) > 0.0, "{name}: torso z {}", moved(&a, 0));
+        assert!((1..5).all(|i| moved(&a, i) < 1e-6), "{name}: quaternion {:?}", &a[1..5]);
+        let angles: Vec<f32> = (5..5 + hinges).map(|i| moved(&a, i)).collect();
+        assert!(angles.iter().all(|&d| d <= eps * 1.01), "{name}: hinges {angles:?}");
+        assert!(angles.iter().filter(|&&d| d > 1e-5).count() >= hinges / 2, "{name}: hinges {angles:?}");
+        let vel = 5 + hinges..5 + hinges + 6 + hinges;
+        assert!(a[vel.clone()].iter().all(|v| v.abs() < 1e-6), "{name}: velocities {:?}", &a[vel]);
+        assert!(e.set_position_noise(0.0));
+        assert_eq!(e.reset(3), rest, "{name}: scale 0 restores the deterministic reset");
+    }
+    // The planar robots perturb through `PlanarEnv::set_reset_noise` instead.
+    assert!(!env("hopper").set_position_noise(eps));
+}
+
 #[test]
 fn actions_are_checked_and_clipped() {
     for name in ["ant", "humanoid"] {

@@ -8,15 +8,15 @@
 //! `actions`: one control step per line, the action's components (normalised, in `[-1, 1]`; clipped
 //! like every action) separated by spaces or commas. The episode ends at the environment's termination,
 //! at its horizon (or `--horizon N`, if smaller) or at the end of the input. Each step prints
-//! `{"t":1,"r":[...],"term":false,"pos":[...],"e":[...]}`: the objectives of the step, whether the
+//! `{"t":1,"r":[...],"term":false,"pos":[...],"e":[...],"obs":[...]}`: the objectives of the step, whether the
 //! termination rule fired, the energy (`MoEnv::energy`: kinetic, potential, motor work since the reset)
-//! and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
+//! the observation after the step, and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
 //! hinges), the torso origin `[x, y, z]` for the Ant (x and y recovered from the speed objectives,
 //! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation), `[x_COM, z]` for the Humanoid (the centre
 //! of mass's x from its speed objective, `x += (r_0 − 3)/1.25·dt`, the torso height from the
-//! observation). `--reset-noise P` (planar robots only)
-//! starts from `qpos` perturbed by U(±P) instead, drawn from `--seed S` (default 0), for our own
-//! sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
+//! observation). `--reset-noise P`
+//! starts from `qpos` perturbed by U(±P) instead (the Ant and the Humanoid: root position and hinge
+//! angles, not the root's quaternion; `MoEnv::set_position_noise`), drawn from `--seed S` (default 0), for our own sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
 //! HalfCheetah, for instance). `--rapier-contacts` simulates the contacts with
 //! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`; the Ant and the Humanoid: `ant-rapier-contacts`, `humanoid-rapier-contacts`). Bad arguments or input: one error line on stderr and exit status 2.
 
@@ -106,15 +106,17 @@ fn run(args: &Args) -> Result<(), String> {
             if robot != "ant" && robot != "humanoid" {
                 return Err(format!("environment {:?} is not supported here (planar robots, ant, humanoid)", args.env));
             }
-            if args.noise != 0.0 {
-                return Err("--reset-noise is for the planar robots only".to_owned());
-            }
             let name = if args.rapier_contacts { format!("{robot}-rapier-contacts") } else { args.env.clone() };
             let mut env = make(&name).map_err(|e| e.to_string())?;
             // PGMORL's Ant resets deterministically, its Humanoid from qpos0 plus noise: both start
-            // from qpos0 here, as the MuJoCo side does (the seed is unused).
+            // from qpos0 here, as the MuJoCo side does (the seed only draws `--reset-noise`).
             env.set_deterministic_reset();
-            env.reset(0);
+            if args.noise != 0.0 && !env.set_position_noise(args.noise) {
+                return Err(format!(
+                    "--reset-noise is not supported by {name} (planar robots, the Ant and the Humanoid)"
+                ));
+            }
+            env.reset(args.seed);
             Driven::Other { env, xy: [0.0, 0.0], humanoid: robot == "humanoid" }
         }
     };
@@ -170,12 +172,13 @@ fn run(args: &Args) -> Result<(), String> {
         let energy = energy.map_or(vec![f64::NAN; 3], |e| vec![e.kinetic, e.potential, e.actuator_work]);
         writeln!(
             out,
-            "{{\"t\":{},\"r\":{},\"term\":{},\"pos\":{},\"e\":{}}}",
+            "{{\"t\":{},\"r\":{},\"term\":{},\"pos\":{},\"e\":{},\"obs\":{}}}",
             t + 1,
             json_floats(step.rewards.iter().map(|&r| f64::from(r))),
             step.terminated,
             json_floats(pos),
-            json_floats(energy)
+            json_floats(energy),
+            json_floats(step.obs.iter().map(|&o| f64::from(o)))
         )
         .map_err(|e| format!("writing: {e}"))?;
         if step.terminated && !args.through {

@@ -8,6 +8,7 @@
 
 use super::finite;
 use super::rig::{Attach, Hinge, Link, Physics, Rig, Shape};
+use crate::rng::SplitMix64;
 use crate::{EnvError, EnvSpec, MoEnv, Step, check_action};
 use rapier3d::prelude::*;
 
@@ -153,6 +154,9 @@ pub struct Ant {
     steps: usize,
     /// Optional Gymnasium-style healthy range of the torso height; PGMORL's Ant has none (`None`).
     height_termination: Option<(f32, f32)>,
+    /// Half-width of the uniform noise on the reset's torso position and hinge angles
+    /// ([`MoEnv::set_position_noise`]); PGMORL's reset has none (0).
+    position_noise: f32,
 }
 
 impl Ant {
@@ -160,7 +164,7 @@ impl Ant {
     pub(crate) fn new() -> Self {
         let links = model();
         let rig = build(&links, PHYSICS);
-        Self { links, physics: PHYSICS, rig, spec: &SPEC, steps: 0, height_termination: None }
+        Self { links, physics: PHYSICS, rig, spec: &SPEC, steps: 0, height_termination: None, position_noise: 0.0 }
     }
 
     /// PGMORL's Ant with rapier's contacts (`"ant-rapier-contacts"`).
@@ -168,7 +172,15 @@ impl Ant {
         let physics = Physics { pgs_iterations: 4, mujoco_contacts: None, mujoco_limits: None, ..PHYSICS };
         let links = model();
         let rig = build(&links, physics);
-        Self { links, physics, rig, spec: &SPEC_RAPIER_CONTACTS, steps: 0, height_termination: None }
+        Self {
+            links,
+            physics,
+            rig,
+            spec: &SPEC_RAPIER_CONTACTS,
+            steps: 0,
+            height_termination: None,
+            position_noise: 0.0,
+        }
     }
 
     /// Also terminates when the torso height leaves `[lo, hi]` (Gymnasium's Ant uses `[0.2, 1.0]`).
@@ -198,7 +210,11 @@ impl Ant {
 }
 
 fn build(links: &[Link], physics: Physics) -> Rig {
-    match Rig::build(links, physics, Pose::from_translation(Vector::new(0.0, 0.0, TORSO_Z))) {
+    build_at(links, physics, Pose::from_translation(Vector::new(0.0, 0.0, TORSO_Z)))
+}
+
+fn build_at(links: &[Link], physics: Physics, root: Pose) -> Rig {
+    match Rig::build(links, physics, root) {
         Ok(rig) => rig,
         // The model is a compile-time constant; a failure here is a bug in `model()`.
         Err(e) => unreachable!("invalid ant model: {e:?}"),
@@ -212,10 +228,26 @@ impl MoEnv for Ant {
 
     /// PGMORL resets the Ant deterministically to `qpos0`, so the seed is not used: torso at 0.75 m,
     /// every hinge at 0 (the ankles outside their range, which the limits correct in the first step).
-    fn reset(&mut self, _seed: u64) -> Vec<f32> {
-        self.rig = build(&self.links, self.physics);
+    /// With [`MoEnv::set_position_noise`] the torso position and the hinge angles are perturbed,
+    /// from `seed`.
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        let c = self.position_noise;
+        if c == 0.0 {
+            self.rig = build(&self.links, self.physics);
+        } else {
+            let mut rng = SplitMix64::new(seed);
+            let torso = Vector::new(rng.symmetric(c), rng.symmetric(c), TORSO_Z + rng.symmetric(c));
+            let hinges: Vec<f32> = (0..ACTUATOR_HINGE.len()).map(|_| rng.symmetric(c)).collect();
+            self.rig = build_at(&self.links, self.physics, Pose::from_translation(torso));
+            self.rig.set_state(&hinges, &[0.0; 6]);
+        }
         self.steps = 0;
         self.observe()
+    }
+
+    fn set_position_noise(&mut self, scale: f32) -> bool {
+        self.position_noise = if scale.is_finite() { scale.abs() } else { 0.0 };
+        true
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
@@ -303,7 +335,8 @@ mod tests {
             Ok(r) => r,
             Err(e) => panic!("{e:?}"),
         };
-        let mut ant = Ant { links, physics: PHYSICS, rig, spec: &SPEC, steps: 0, height_termination: None };
+        let mut ant =
+            Ant { links, physics: PHYSICS, rig, spec: &SPEC, steps: 0, height_termination: None, position_noise: 0.0 };
         for _ in 0..100 {
             let s = ant.step(&[0.0; 8]).map_err(|e| e.to_string());
             assert!(s.is_ok_and(|s| !s.terminated));

@@ -305,6 +305,9 @@ pub struct Humanoid {
     steps: usize,
     /// Half-width of the uniform reset noise on every `qpos` and `qvel` entry (0: PGMORL's `qpos0`).
     reset_noise: f32,
+    /// Half-width of the uniform noise on the root position and hinge angles alone
+    /// ([`MoEnv::set_position_noise`]; 0: none); when set it replaces `reset_noise`.
+    position_noise: f32,
     /// The last (clipped) control, for `qfrc_actuator`.
     ctrl: [f32; 17],
 }
@@ -324,7 +327,16 @@ impl Humanoid {
     fn with_physics(physics: Physics, spec: &'static EnvSpec) -> Self {
         let links = model();
         let rig = build(&links, physics, Pose::from_translation(Vector::new(0.0, 0.0, TORSO_Z)));
-        let mut h = Self { links, physics, spec, rig, steps: 0, reset_noise: RESET_NOISE, ctrl: [0.0; 17] };
+        let mut h = Self {
+            links,
+            physics,
+            spec,
+            rig,
+            steps: 0,
+            reset_noise: RESET_NOISE,
+            position_noise: 0.0,
+            ctrl: [0.0; 17],
+        };
         h.reset(0);
         h
     }
@@ -409,15 +421,22 @@ impl MoEnv for Humanoid {
 
     /// `qpos0` and zero velocity plus uniform noise in ±0.01 on every `qpos` (root position,
     /// quaternion components, then renormalised, hinge angles) and `qvel` entry, drawn from `seed`
-    /// (none after [`MoEnv::set_deterministic_reset`]).
+    /// (none after [`MoEnv::set_deterministic_reset`]; with [`MoEnv::set_position_noise`], noise on
+    /// the root position and the hinge angles alone).
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         let mut rng = SplitMix64::new(seed);
-        let c = self.reset_noise;
+        // Noise on the positions, the quaternion and the velocities.
+        let (c, c_quat, c_vel) = if self.position_noise > 0.0 {
+            (self.position_noise, 0.0, 0.0)
+        } else {
+            (self.reset_noise, self.reset_noise, self.reset_noise)
+        };
         let pos = Vector::new(rng.symmetric(c), rng.symmetric(c), TORSO_Z + rng.symmetric(c));
-        let (w, x, y, z) = (1.0 + rng.symmetric(c), rng.symmetric(c), rng.symmetric(c), rng.symmetric(c));
+        let (w, x, y, z) =
+            (1.0 + rng.symmetric(c_quat), rng.symmetric(c_quat), rng.symmetric(c_quat), rng.symmetric(c_quat));
         let quat = Rotation::from_xyzw(x, y, z, w).normalize();
         let q: Vec<f32> = (0..17).map(|_| rng.symmetric(c)).collect();
-        let mut qvel: Vec<f32> = (0..23).map(|_| rng.symmetric(c)).collect();
+        let mut qvel: Vec<f32> = (0..23).map(|_| rng.symmetric(c_vel)).collect();
         // MuJoCo's free-joint angular velocity is in body axes; rapier's generalized one in world axes.
         let w_world = quat * Vector::new(qvel[3], qvel[4], qvel[5]);
         qvel[3..6].copy_from_slice(&[w_world.x, w_world.y, w_world.z]);
@@ -448,6 +467,11 @@ impl MoEnv for Humanoid {
     /// PGMORL's Humanoid adds reset noise; without it the episode starts at `qpos0` at rest.
     fn set_deterministic_reset(&mut self) -> bool {
         self.reset_noise = 0.0;
+        true
+    }
+
+    fn set_position_noise(&mut self, scale: f32) -> bool {
+        self.position_noise = if scale.is_finite() { scale.abs() } else { 0.0 };
         true
     }
 

@@ -40,7 +40,9 @@ What it does, per (robot, program):
     outcome distributions agree: `--samples` episodes of ours from resets perturbed by U(+-eps)
     (`agreement --reset-noise`) against as many of MuJoCo's at each of its timestep, half and a quarter
     of it; our median episode length and every median objective sum must lie between MuJoCo's 25th and
-    75th percentiles widened by 10 % (sums also by 0.01 per step). The former rule (our one episode
+    75th percentiles widened by 10 % (sums also by 0.01 per step), for each of them on which MuJoCo's
+    three timesteps agree (each one's median inside every other's widened quartiles); one on which they
+    do not is set by MuJoCo's truncation error, not its model, and is reported, not judged. The former rule (our one episode
     inside the spread widened by 10 %) is counted, not judged: 6 draws of a chaotic outcome say little.
   - `--self-test DIV` judges MuJoCo at timestep/DIV (8: outside the reference) in place of ours.
   The torso distance (max and mean |delta| over the compared window: before the first departure, or
@@ -418,22 +420,38 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True, sa
         # is what it gives itself under negligible numerical changes: `samples` episodes from resets
         # perturbed by U(±eps) at each of its timestep, half and a quarter of it (REFERENCE_DIVS);
         # ours, `samples` episodes from perturbed resets.
-        mj_runs = perturbed + [mj.run(actions, draw(rng)) for _ in range(max(0, samples - copies))]
+        by_div = {1: perturbed + [mj.run(actions, draw(rng)) for _ in range(max(0, samples - copies))]}
         for div in REFERENCE_DIVS[1:]:
-            mj_runs += [mj.run(actions, draw(rng), div=div) for _ in range(samples)]
+            by_div[div] = [mj.run(actions, draw(rng), div=div) for _ in range(samples)]
         our_runs = [our_sample(k) for k in range(samples)]
 
         def outcome(rs):
             return np.array([[len(r)] + list(r.sum(axis=0)) for r, _ in rs], dtype=float)
 
-        o_mj, o_rs = outcome(mj_runs), outcome(our_runs)
-        q_mj = np.percentile(o_mj, [25, 50, 75], axis=0)
+        def band(o):
+            """Each column's quartiles and its band: the interquartile range widened by 10 % (sums also
+            by 0.01 per step)."""
+            q = np.percentile(o, [25, 50, 75], axis=0)
+            pads = [0.1 * max(abs(q[0][i]), abs(q[2][i])) if i == 0
+                    else max(0.1 * max(abs(q[0][i]), abs(q[2][i])), 0.01 * L_mj) for i in range(o.shape[1])]
+            return q, [(q[0][i] - pads[i], q[2][i] + pads[i]) for i in range(o.shape[1])]
+
+        per_div = {div: band(outcome(rs)) for div, rs in by_div.items()}
+        o_mj, o_rs = outcome([r for rs in by_div.values() for r in rs]), outcome(our_runs)
+        q_mj, bands = band(o_mj)
         med_rs = np.median(o_rs, axis=0)
+        # An outcome is decided by the model only where MuJoCo's own timesteps agree on it: each one's
+        # median inside every other's band. Where they do not, MuJoCo's truncation error sets it, and
+        # only the window is judged.
+        converged = [all(lo <= per_div[a][0][1][i] <= hi
+                         for a in per_div for b, (_, bb) in per_div.items() if a != b for lo, hi in [bb[i]])
+                     for i in range(o_mj.shape[1])]
         for i in range(o_mj.shape[1]):
-            q1, q3 = q_mj[0][i], q_mj[2][i]
-            pad = 0.1 * max(abs(q1), abs(q3)) if i == 0 else max(0.1 * max(abs(q1), abs(q3)), 0.01 * L_mj)
-            checks.append(q1 - pad <= med_rs[i] <= q3 + pad)
-        dist = {"samples": samples, "mujoco_episodes": len(mj_runs), "mujoco_quartiles": q_mj.tolist(), "ours_median": med_rs.tolist(),
+            if converged[i]:
+                checks.append(bands[i][0] <= med_rs[i] <= bands[i][1])
+        dist = {"samples": samples, "mujoco_episodes": len(o_mj), "mujoco_quartiles": q_mj.tolist(),
+                "mujoco_medians_by_timestep": {f"dt/{div}": per_div[div][0][1].tolist() for div in per_div},
+                "converged": converged, "ours_median": med_rs.tolist(),
                 "ours_quartiles": np.percentile(o_rs, [25, 50, 75], axis=0).tolist()}
     return {
         "robot": robot,
@@ -559,7 +577,7 @@ def fmt_range(lo, hi, digits=1):
 def print_table(rows):
     print("| robot | program | steps MuJoCo [spread] / ours | objective sums MuJoCo [spread] / ours "
           "| departs from: ±eps / dt/2 | window | torso Δ max / mean (m) | x at window end MuJoCo / ours (m) "
-          "| past the departure: median MuJoCo [quartiles] (3N episodes) / ours (N) | verdict |")
+          "| past the departure: median MuJoCo [quartiles] (N at each of dt, dt/2, dt/4) / ours (N) | verdict |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         lo, hi = r["steps_mujoco_spread"]
@@ -575,9 +593,16 @@ def print_table(rows):
             q, med = dist["mujoco_quartiles"], dist["ours_median"]
             names = ["steps"] + r["objectives"]
             digits = [0] + [1] * len(r["objectives"])
+            by = list(dist["mujoco_medians_by_timestep"].values())
+
+            def cell(i, n, g):
+                if dist["converged"][i]:
+                    return f"{n} {q[1][i]:.{g}f} [{q[0][i]:.{g}f}, {q[2][i]:.{g}f}] / {med[i]:.{g}f}"
+                medians = ", ".join(f"{m[i]:.{g}f}" for m in by)
+                return f"{n} not converged (MuJoCo's medians {medians}) / {med[i]:.{g}f}"
+
             spread = f"N = {dist['samples']}: " + "; ".join(
-                f"{n} {q[1][i]:.{g}f} [{q[0][i]:.{g}f}, {q[2][i]:.{g}f}] / {med[i]:.{g}f}"
-                for i, (n, g) in enumerate(zip(names, digits)))
+                cell(i, n, g) for i, (n, g) in enumerate(zip(names, digits)))
         departs = f"{r['chaotic_onset'] or '–'} / {r['timestep_onset'] or '–'}"
         verdict = "PASS" if r["pass"] else "**FAIL**"
         print(f"| {r['robot']} | {r['program']} | {steps} | {'; '.join(objs)} | {departs} | {r['window']} "

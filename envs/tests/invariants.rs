@@ -99,8 +99,10 @@ fn zero_action_ant_does_not_move() {
     // MuJoCo's Ant (PGMORL's XML, MuJoCo 4.1) does not move horizontally: its torso stays at x = y = 0
     // (within 1e-4 m for 1e-6 reset perturbations) while it sinks from 0.565 m at step 20 to its rest
     // at 0.3825 m by step 300, the feet slipping outwards under MuJoCo's soft friction as the ankles
-    // give way from 55° to their 30° limits. Ours, measured: drift 1.4e-6 m and turn 8e-5° over steps
-    // 20–500, at rest at 0.3825 m from step 440 (hinges still to 1e-6 rad, kinetic energy ≤ 1e-10 J).
+    // give way from 55° to their 30° limits. Ours, measured: drift 7.3e-4 m and turn 5e-5° over steps
+    // 20–500, at rest at 0.3825 m from step 250 (hinges still to 2e-7 rad, kinetic energy ≤ 1e-11 J):
+    // with its rows solved exactly (session 15) the feet slide out faster and a 0.1° hip mode breaks
+    // the symmetry on the way down, then stops (with Euler rows: drift 1.4e-6 m, at rest from step 440).
     // Before MuJoCo's contacts and limits: a 7° wobble (before the friction fix), then at rest from
     // step 10 at 0.363 m. With 4 PGS iterations instead of 64 the soft contacts' rocking mode
     // converges too slowly and the sinking Ant drifted 0.15 m sideways.
@@ -198,9 +200,10 @@ fn no_energy_from_contacts_or_limits() {
     // penetrating body back out. (1) The Ant pressed against its limits by constant actions, from step
     // 20 on: measured after the fix ≤ 3.4e-5 J; before it 0.14–1.5 J (the limits released and re-caught
     // the joints every other step). (2) Long runs of random-action bursts (10 steps) each followed by 40
-    // passive steps: the Ant with MuJoCo's soft contacts and limits 3.9e-3 J on this seed, 0.015 J on
-    // `scripts/agreement.py --energy`'s, where MuJoCo's own Ant gains 2.67 J (its soft contacts and
-    // limits store elastic energy; with rapier's contacts ours gained 2.3e-3 J there); the Humanoid
+    // passive steps: the Ant with MuJoCo's soft contacts and limits solved exactly (session 15) 0.36 J
+    // on this seed, 2.77 J on `scripts/agreement.py --energy`'s, where MuJoCo's own Ant gains 2.67 J
+    // (its soft contacts and limits store and return elastic energy; with Euler rows ours gained
+    // 3.9e-3 and 0.015 J, with rapier's contacts 2.3e-3 J there); the Humanoid
     // with MuJoCo's soft contacts and limits 0.77 J on this seed, 0.62 J on `agreement.py --energy`'s,
     // where MuJoCo's own gains 0.66 J (ours with rapier's contacts 0 J). (Until session 13 the 3D
     // robots' kinetic energy was read from rapier's one-step-stale body velocities: the Ant 8.6e-2

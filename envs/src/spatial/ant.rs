@@ -61,7 +61,10 @@ const DOF_INVWEIGHT: [f32; 8] = [0.98264, 0.9951, 0.98264, 0.9951, 0.98264, 0.99
 /// welded aux bodies have 1.1805), then per leg the thigh (MuJoCo's `aux_i`) and the shin.
 const BODY_INVWEIGHT: [f32; 9] = [1.1014, 1.8088, 3.9844, 1.8088, 3.9844, 1.8088, 3.9844, 1.8088, 3.9844];
 
-/// Physics settings: the MuJoCo timestep with 1 rapier substep, 4 PGS iterations and 2 relax sweeps
+/// Physics settings: MuJoCo's soft contacts and limits, each row advanced by the exact solution of
+/// its own dynamics (`mujoco_exact_rows`: PGMORL's XML integrates with RK4 at dt 0.01 s, where
+/// `dt·b` = 1.05 and an Euler step throws the reset's ankles, 30° past their limits, out at 13 rad/s
+/// instead of RK4's 9.6; issue 12, envs/README.md); the MuJoCo timestep with 1 rapier substep, 4 PGS iterations and 2 relax sweeps
 /// (rapier solves friction only in those; with 1 the zero-action Ant wobbled and turned 7° in 500
 /// steps, issue 12), density 5, floor friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
 /// against 1.9 cm deepest under 10k random or bang-bang steps) and limits overshoot more (7° against 4°).
@@ -79,6 +82,7 @@ const PHYSICS: Physics = Physics {
     mujoco_limits: Some(MUJOCO_LIMITS),
     dof_invweight: &DOF_INVWEIGHT,
     mujoco_euler: false,
+    mujoco_exact_rows: true,
 };
 
 /// The control cost `0.5·Σa²` of PGMORL's Ant.

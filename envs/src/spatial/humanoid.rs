@@ -127,6 +127,7 @@ const PHYSICS: Physics = Physics {
     mujoco_limits: Some(MUJOCO_LIMITS),
     dof_invweight: &DOF_INVWEIGHT,
     mujoco_euler: true,
+    mujoco_exact_rows: false,
 };
 
 /// Rapier's contacts and limits (`humanoid-rapier-contacts`): 1 substep and 4 PGS iterations (in the

@@ -107,6 +107,11 @@ pub(crate) struct Physics {
     /// term, and the free root turned about its centre of mass instead of its origin (a root whose
     /// COM is off its origin, the Humanoid's torso, otherwise drifts whenever it turns).
     pub mujoco_euler: bool,
+    /// Each of MuJoCo's soft contact and limit rows advanced by the exact solution of its own
+    /// dynamics over the step (the vendored rapier's `IntegrationParameters::mujoco_exact_rows`),
+    /// as MuJoCo's RK4 resolves them, instead of its Euler step: for a model MuJoCo integrates with
+    /// RK4 at a timestep where `dt·b` is near 1 (the Ant).
+    pub mujoco_exact_rows: bool,
 }
 
 /// Separation (m) beyond which a solver contact of a self-colliding robot (the Humanoid) is dropped,
@@ -204,6 +209,7 @@ impl Rig {
         world.integration_parameters.mujoco_contacts = physics.mujoco_contacts;
         world.integration_parameters.mujoco_limits = physics.mujoco_limits;
         world.integration_parameters.multibody_explicit_coriolis = physics.mujoco_euler;
+        world.integration_parameters.mujoco_exact_rows = physics.mujoco_exact_rows;
         world.integration_parameters.multibody_root_about_com = physics.mujoco_euler;
 
         let floor = world.insert_body(RigidBodyBuilder::fixed());

@@ -60,9 +60,12 @@ struct Bounds {
 }
 
 /// The Ant's floor bound is twice MuJoCo's own deepest penetration under the same programmes (its
-/// soft contacts, which ours follow: 0.031 m random, 0.050 m bang-bang over 10k control steps on
-/// PGMORL's XML, MuJoCo 4.1).
-const ANT_BOUNDS: Bounds = Bounds { lowest: -0.1, speed: 20.0, spin: 60.0, qvel: 60.0, limit: 0.2 };
+/// soft contacts, which ours follow, on PGMORL's XML, MuJoCo 4.1): 0.031 m random, 0.050 m bang-bang
+/// over 10k control steps; 0.057 m random, 0.080–0.086 m bang-bang over 100k (two seeds). Ours,
+/// with the rows solved exactly (session 15), over 100k: 0.056 m random, 0.111 m bang-bang (a foot
+/// landing at 10 m/s sinks as far as the continuous critically damped row lets it, `v/(ω·e)`,
+/// where Euler rows stopped it in one step: 0.059 and 0.076 m).
+const ANT_BOUNDS: Bounds = Bounds { lowest: -0.17, speed: 20.0, spin: 60.0, qvel: 60.0, limit: 0.2 };
 /// The Humanoid's floor and limit bounds are twice MuJoCo's own deepest penetration and largest limit
 /// overshoot under the same programmes (its soft contacts and limits, which ours follow: 0.038 m and
 /// 9.5° random, 0.050 m and 14.3° bang-bang over 2,500 control steps with PGMORL's noisy resets on

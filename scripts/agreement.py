@@ -42,8 +42,9 @@ What it does, per (robot, program):
     of it; our median episode length and every median objective sum must lie between MuJoCo's 25th and
     75th percentiles widened by 10 % (sums also by 0.01 per step), for each of them on which MuJoCo's
     three timesteps agree (each one's median inside every other's widened quartiles); one on which they
-    do not is set by MuJoCo's truncation error, not its model, and is reported, not judged. The former rule (our one episode
-    inside the spread widened by 10 %) is counted, not judged: 6 draws of a chaotic outcome say little.
+    do not is set by MuJoCo's truncation error, not its model, and is reported, not judged. The former
+    rule (our one episode inside the spread widened by 10 %) is counted, not judged: 6 draws of a
+    chaotic outcome say little.
   - `--self-test DIV` judges MuJoCo at timestep/DIV (8: outside the reference) in place of ours.
   The torso distance (max and mean |delta| over the compared window: before the first departure, or
   both episodes' common length) and x at the window's end are reported, not judged: the objective sums
@@ -432,9 +433,11 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True, sa
             """Each column's quartiles and its band: the interquartile range widened by 10 % (sums also
             by 0.01 per step)."""
             q = np.percentile(o, [25, 50, 75], axis=0)
-            pads = [0.1 * max(abs(q[0][i]), abs(q[2][i])) if i == 0
-                    else max(0.1 * max(abs(q[0][i]), abs(q[2][i])), 0.01 * L_mj) for i in range(o.shape[1])]
-            return q, [(q[0][i] - pads[i], q[2][i] + pads[i]) for i in range(o.shape[1])]
+            bands = []
+            for i in range(o.shape[1]):
+                pad = max(0.1 * max(abs(q[0][i]), abs(q[2][i])), 0.0 if i == 0 else 0.01 * L_mj)
+                bands.append((q[0][i] - pad, q[2][i] + pad))
+            return q, bands
 
         per_div = {div: band(outcome(rs)) for div, rs in by_div.items()}
         o_mj, o_rs = outcome([r for rs in by_div.values() for r in rs]), outcome(our_runs)
@@ -443,9 +446,11 @@ def compare(robot, prog, desc, mj, binary, copies, eps, mujoco_contacts=True, sa
         # An outcome is decided by the model only where MuJoCo's own timesteps agree on it: each one's
         # median inside every other's band. Where they do not, MuJoCo's truncation error sets it, and
         # only the window is judged.
-        converged = [all(lo <= per_div[a][0][1][i] <= hi
-                         for a in per_div for b, (_, bb) in per_div.items() if a != b for lo, hi in [bb[i]])
-                     for i in range(o_mj.shape[1])]
+        def agree(i):
+            return all(other[1][i][0] <= mine[0][1][i] <= other[1][i][1]
+                       for a, mine in per_div.items() for b, other in per_div.items() if a != b)
+
+        converged = [agree(i) for i in range(o_mj.shape[1])]
         for i in range(o_mj.shape[1]):
             if converged[i]:
                 checks.append(bands[i][0] <= med_rs[i] <= bands[i][1])

@@ -8,15 +8,16 @@
 //! `actions`: one control step per line, the action's components (normalised, in `[-1, 1]`; clipped
 //! like every action) separated by spaces or commas. The episode ends at the environment's termination,
 //! at its horizon (or `--horizon N`, if smaller) or at the end of the input. Each step prints
-//! `{"t":1,"r":[...],"term":false,"pos":[...],"e":[...],"obs":[...]}`: the objectives of the step, whether the
-//! termination rule fired, the energy (`MoEnv::energy`: kinetic, potential, motor work since the reset)
-//! the observation after the step, and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
+//! `{"t":1,"r":[...],"term":false,"pos":[...],"e":[...],"obs":[...]}`: the objectives of the step,
+//! whether the termination rule fired, the energy (`MoEnv::energy`: kinetic, potential, motor work
+//! since the reset), the observation after the step, and the torso position: MuJoCo's `qpos` for a planar robot (root x, root z, pitch,
 //! hinges), the torso origin `[x, y, z]` for the Ant (x and y recovered from the speed objectives,
 //! `x += (r_x − 1 + 0.5·Σa²)·dt`, z from the observation), `[x_COM, z]` for the Humanoid (the centre
 //! of mass's x from its speed objective, `x += (r_0 − 3)/1.25·dt`, the torso height from the
 //! observation). `--reset-noise P`
 //! starts from `qpos` perturbed by U(±P) instead (the Ant and the Humanoid: root position and hinge
-//! angles, not the root's quaternion; `MoEnv::set_position_noise`), drawn from `--seed S` (default 0), for our own sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
+//! angles, not the root's quaternion; `MoEnv::set_position_noise`), drawn from `--seed S` (default
+//! 0), for our own sensitivity. `--through` keeps stepping past the termination rule (the state of a flipped
 //! HalfCheetah, for instance). `--rapier-contacts` simulates the contacts with
 //! rapier's own model instead of MuJoCo's soft one, the default (`PlanarEnv::set_mujoco_contacts`; the Ant and the Humanoid: `ant-rapier-contacts`, `humanoid-rapier-contacts`). Bad arguments or input: one error line on stderr and exit status 2.
 

@@ -64,7 +64,8 @@ const BODY_INVWEIGHT: [f32; 9] = [1.1014, 1.8088, 3.9844, 1.8088, 3.9844, 1.8088
 /// Physics settings: MuJoCo's soft contacts and limits, each row advanced by the exact solution of
 /// its own dynamics (`mujoco_exact_rows`: PGMORL's XML integrates with RK4 at dt 0.01 s, where
 /// `dt·b` = 1.05 and an Euler step throws the reset's ankles, 30° past their limits, out at 13 rad/s
-/// instead of RK4's 9.6; issue 12, envs/README.md); the MuJoCo timestep with 1 rapier substep, 4 PGS iterations and 2 relax sweeps
+/// instead of RK4's 9.6; issue 12, envs/README.md); the MuJoCo timestep with 1 rapier substep, 4 PGS
+/// iterations and 2 relax sweeps
 /// (rapier solves friction only in those; with 1 the zero-action Ant wobbled and turned 7° in 500
 /// steps, issue 12), density 5, floor friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
 /// against 1.9 cm deepest under 10k random or bang-bang steps) and limits overshoot more (7° against 4°).
@@ -241,7 +242,7 @@ impl MoEnv for Ant {
         } else {
             let mut rng = SplitMix64::new(seed);
             let torso = Vector::new(rng.symmetric(c), rng.symmetric(c), TORSO_Z + rng.symmetric(c));
-            let hinges: Vec<f32> = (0..ACTUATOR_HINGE.len()).map(|_| rng.symmetric(c)).collect();
+            let hinges: Vec<f32> = (0..self.rig.num_hinges()).map(|_| rng.symmetric(c)).collect();
             self.rig = build_at(&self.links, self.physics, Pose::from_translation(torso));
             self.rig.set_state(&hinges, &[0.0; 6]);
         }
@@ -250,7 +251,7 @@ impl MoEnv for Ant {
     }
 
     fn set_position_noise(&mut self, scale: f32) -> bool {
-        self.position_noise = if scale.is_finite() { scale.abs() } else { 0.0 };
+        self.position_noise = super::noise_half_width(scale);
         true
     }
 

@@ -472,7 +472,7 @@ impl MoEnv for Humanoid {
     }
 
     fn set_position_noise(&mut self, scale: f32) -> bool {
-        self.position_noise = if scale.is_finite() { scale.abs() } else { 0.0 };
+        self.position_noise = super::noise_half_width(scale);
         true
     }
 

@@ -23,6 +23,11 @@ pub(crate) fn make(name: &str) -> Option<Box<dyn MoEnv>> {
     }
 }
 
+/// The half-width `MoEnv::set_position_noise` keeps: `|scale|`, or 0 (no noise) if not finite.
+fn noise_half_width(scale: f32) -> f32 {
+    if scale.is_finite() { scale.abs() } else { 0.0 }
+}
+
 /// Whether every value is finite.
 fn finite(values: &[f32]) -> bool {
     values.iter().all(|v| v.is_finite())

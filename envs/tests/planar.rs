@@ -535,6 +535,41 @@ fn rapier_contact_names_build_the_rigid_contact_robots() {
     }
 }
 
+/// The HalfCheetah under the agreement suite's `sine` program (0.8·sin(2π·2 Hz·t + jπ/2) on actuator
+/// j) from PGMORL's deterministic reset, against MuJoCo 4.1.0 on PGMORL's XML: its x at steps 10,
+/// 20, 30 and 40, and every coordinate at step 30, after 27 steps of sliding feet. With rapier's
+/// damped mass matrix in the contacts and limits, one unbiased sweep after the positions and
+/// edge-by-edge sweeps of the friction pyramids, ours was 20 mm behind at step 30 (58 mm at step
+/// 40) with its front thigh 0.026 rad off; MuJoCo's Euler damping and exact pyramids put it
+/// within 2 mm and 2e-4 rad (issue 12).
+#[test]
+fn the_halfcheetah_backs_up_as_mujocos() {
+    const X: [(usize, f32); 4] = [(10, -0.01077), (20, -0.0089), (30, -0.05946), (40, -0.20037)];
+    // rootx, rootz, rooty, bthigh, bshin, bfoot, fthigh, fshin, ffoot at step 30.
+    const QPOS_30: [f32; 9] = [-0.05946, -0.02970, 0.20209, -0.38022, 0.20480, 0.19928, -0.33735, -0.19945, 0.36722];
+    let mut e = env("halfcheetah");
+    e.set_reset_noise(0.0, 0.0);
+    e.reset(0);
+    for k in 1..=40 {
+        let t = (k - 1) as f64 * 0.05;
+        let a: Vec<f32> = (0..6)
+            .map(|j| {
+                (0.8 * (2.0 * std::f64::consts::PI * 2.0 * t + f64::from(j) * std::f64::consts::FRAC_PI_2).sin()) as f32
+            })
+            .collect();
+        e.step(&a).unwrap_or_else(|e| panic!("{e}"));
+        let q = e.qpos();
+        if let Some(&(_, want)) = X.iter().find(|(step, _)| *step == k) {
+            assert!((q[0] - want).abs() < 4e-3, "step {k}: x {} m, MuJoCo {want} m", q[0]);
+        }
+        if k == 30 {
+            for (i, (got, want)) in q.iter().zip(QPOS_30).enumerate().skip(1) {
+                assert!((got - want).abs() < 1e-3, "step 30: qpos[{i}] {got}, MuJoCo {want}");
+            }
+        }
+    }
+}
+
 /// The Hopper's first landing from PGMORL's deterministic reset under zero action: MuJoCo 4.1.0 on
 /// PGMORL's XML dips to 1.1995 m at control step 11 and rests at 1.2075 m. On a 10 km box floor,
 /// parry's f32 GJK found the flat foot's contact only 2 cm deep, and ours dipped to 1.1855 m

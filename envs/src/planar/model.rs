@@ -80,6 +80,11 @@ pub(crate) struct Model {
     /// its default 1): enough that the agreement suite's rows barely move with more, as MuJoCo
     /// solves its constraints to convergence (`envs/README.md`, "Solver sweeps").
     pub pgs_iterations: usize,
+    /// MuJoCo's Euler integration of joint damping, with [`Model::mujoco_contacts`] (rapier's
+    /// `mujoco_euler_damping`, and no unbiased solver pass after the positions: MuJoCo integrates
+    /// them with the substep's final velocities): for a model whose XML uses MuJoCo's default Euler
+    /// integrator (the HalfCheetah; the Hopper's and Walker2d's use RK4, whose damping is explicit).
+    pub euler_damping: bool,
     pub gravity: bool,
     /// Floor friction, or `None` for no floor (Swimmer).
     pub floor_friction: Option<f32>,
@@ -237,6 +242,7 @@ pub(crate) fn hopper() -> Model {
         solver_iterations: 2,
         // Only the foot touches before it falls: 1 sweep is converged (the suite's rows unchanged up to 32).
         pgs_iterations: 1,
+        euler_damping: false,
         gravity: true,
         // The floor geom has MuJoCo's default friction 1; contacts take the max of the two geoms.
         floor_friction: Some(1.0),
@@ -318,6 +324,7 @@ pub(crate) fn walker2d() -> Model {
         // fell at 159 (MuJoCo 168), 16 gave 165, 24 166; `limit` fell at 201, 16 at 314, 24 at 265
         // (MuJoCo 254–258, chaotic from 162).
         pgs_iterations: 24,
+        euler_damping: false,
         gravity: true,
         floor_friction: Some(0.7),
         multibody: true,
@@ -416,10 +423,16 @@ pub(crate) fn halfcheetah() -> Model {
         dt: 0.01,
         frame_skip: 5,
         solver_iterations: 1,
-        // One sub-step of 10 ms: with explicit Coriolis forces 1 sweep left the `gait` far from
-        // converged (x 0.13 m at its onset, 2 sweeps 0.42, 4 0.68, 8 0.71; MuJoCo 0.67) and the
-        // `sine` flipping late (step 210; 4 sweeps 156; MuJoCo 139–299).
+        // One sub-step of 10 ms. Each point's friction pyramid is solved exactly (2D), so 2 sweeps
+        // converge the contacts (the `sine`'s x at step 36 as with 32 sweeps, to 1 mm; edge by
+        // edge, 4 sweeps were 25 mm off); 4 converge the limits too (`limit` torso Δ 0.007 m
+        // with 2, 0.001 m with 4).
         pgs_iterations: 4,
+        // MuJoCo's Euler step: the contacts and limits see the undamped mass matrix, damping is
+        // implicit only in the integration. With rapier's damped mass throughout, ours backed up
+        // faster under the `sine` program from the first contact on (x at step 40 −0.258 m
+        // against MuJoCo's −0.200; now −0.198) and travelled half as far before flipping.
+        euler_damping: true,
         gravity: true,
         floor_friction: Some(0.4),
         multibody: true,
@@ -477,6 +490,7 @@ pub(crate) fn swimmer() -> Model {
         frame_skip: 4,
         solver_iterations: 4,
         pgs_iterations: 1,
+        euler_damping: false,
         gravity: false,
         floor_friction: None,
         multibody: false,

@@ -134,6 +134,10 @@ impl Sim {
             // Coriolis and centrifugal forces explicit, as MuJoCo's Euler (the HalfCheetah) and RK4
             // (the Hopper, Walker2d) evaluate them, not rapier's linearly implicit term (issue 12).
             world.integration_parameters.multibody_explicit_coriolis = model.multibody;
+            if model.euler_damping {
+                world.integration_parameters.mujoco_euler_damping = true;
+                world.integration_parameters.num_internal_stabilization_iterations = 0;
+            }
         }
         let robot_groups = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
         if let Some(friction) = model.floor_friction {

@@ -64,11 +64,11 @@ const BODY_INVWEIGHT: [f32; 9] = [1.1014, 1.8088, 3.9844, 1.8088, 3.9844, 1.8088
 /// Physics settings: MuJoCo's soft contacts and limits, each row advanced by the exact solution of
 /// its own dynamics (`mujoco_exact_rows`: PGMORL's XML integrates with RK4 at dt 0.01 s, where
 /// `dt·b` = 1.05 and an Euler step throws the reset's ankles, 30° past their limits, out at 13 rad/s
-/// instead of RK4's 9.6; issue 12, envs/README.md); the MuJoCo timestep with 1 rapier substep, 4 PGS
-/// iterations and 2 relax sweeps
-/// (rapier solves friction only in those; with 1 the zero-action Ant wobbled and turned 7° in 500
-/// steps, issue 12), density 5, floor friction 1. Against 2 substeps (1 PGS iteration) this is 1.6× faster, contacts are shallower (0.8
-/// against 1.9 cm deepest under 10k random or bang-bang steps) and limits overshoot more (7° against 4°).
+/// instead of RK4's 9.6; issue 12, envs/README.md); the MuJoCo timestep with 1 rapier substep, 64 PGS
+/// iterations (with 4, 16 or 32 the four feet's rocking mode stayed unconverged and the zero-action
+/// Ant drifted 0.1–0.16 m sideways in 300 steps; with 64 it stays symmetric to 1e-6 m before its
+/// exact rows' 0.1° hip mode) and 2 relax sweeps, density 5, floor friction 1. `ant-rapier-contacts`
+/// keeps rapier's contacts and limits with 4 PGS iterations.
 const PHYSICS: Physics = Physics {
     dt: DT,
     solver_iterations: 1,
